@@ -1,0 +1,316 @@
+"""The streaming contract every controller follows, and the machinery they share.
+
+Per sample: ``y = ctrl.output(r)`` takes the reference sample(s) r (R,) and gives the drive y (M,); then
+``ctrl.adapt(e)`` adapts with the error e (L,) measured after that drive. ``ctrl.update(e, r)`` is the
+fused closed-loop tick (adapt with the last error, then give the next drive). ``ctrl.reset()`` returns
+the controller to its initial state (zero weights, empty histories, watchdog re-armed).
+
+A concrete algorithm declares its parameters (a frozen dataclass of :class:`Params`), its feedforward
+update rule and its feedback law; the state, the compiled loop, output limits with anti-windup and the
+divergence watchdog live here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+from . import kernels as K
+from .paths import ARXModel, ControlPath
+from .validation import check_array, check_float, check_int
+
+
+def pfield(default, *, low=None, high=None, low_open=False, high_open=False, doc: str = "", unit: str = ""):
+    """A controller parameter with its valid range, for validation and for GUIs/CLI overrides."""
+    meta = dict(low=low, high=high, low_open=low_open, high_open=high_open, doc=doc, unit=unit)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Params:
+    """Base of every controller's parameters; fields declared with :func:`pfield` are range-checked."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            md = f.metadata
+            if isinstance(f.default, bool):
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"{f.name} must be true or false, got {v!r}")
+                v = bool(v)
+            elif isinstance(f.default, int):
+                low = md.get("low")
+                v = check_int(f.name, v, low=1 if low is None else low, high=md.get("high"))
+            elif isinstance(f.default, float):
+                v = check_float(f.name, v, md.get("low"), md.get("high"), md.get("low_open"), md.get("high_open"))
+            object.__setattr__(self, f.name, v)
+        self.check()
+
+    def check(self) -> None:
+        """Cross-parameter checks; override where an algorithm has them."""
+
+    @classmethod
+    def specs(cls) -> list[dict[str, Any]]:
+        """Name, default, range, unit and description of each parameter (for GUIs and ``mslms list``)."""
+        out = []
+        for f in fields(cls):
+            d = None if f.default is MISSING else f.default
+            out.append(dict(name=f.name, default=d, **f.metadata))
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class Watchdog:
+    """Divergence detection settings shared by every controller.
+
+    Parameters
+    ----------
+    weight_limit : float
+        Any |weight| above this is a runaway.
+    growth_db : float
+        The error's fast mean square (time constant ``1/fast_coef`` samples) above its level during the
+        first ``window`` samples by more than this many dB is a divergence.  Scale-free: no units needed.
+    window : int
+        Samples (with non-zero error) over which the reference level is taken.
+    fast_coef : float
+        Smoothing coefficient of the fast mean square, in (0, 1].
+    drive_limit : float
+        Any |drive| above this (before output limits are hit, i.e. without limits) is a runaway.
+    """
+
+    weight_limit: float = 1e8
+    growth_db: float = 60.0
+    window: int = 1024
+    fast_coef: float = 1.0 / 64.0
+    drive_limit: float = 1e12
+
+    def __post_init__(self):
+        check_float("watchdog.weight_limit", self.weight_limit, 0.0, low_open=True)
+        check_float("watchdog.growth_db", self.growth_db, 0.0, low_open=True)
+        check_int("watchdog.window", self.window, low=1)
+        check_float("watchdog.fast_coef", self.fast_coef, 0.0, 1.0, low_open=True)
+        check_float("watchdog.drive_limit", self.drive_limit, 0.0, low_open=True)
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where and why a controller stopped adapting (its drive is zero from then on)."""
+
+    index: int
+    reason: str
+
+
+_STATE_SECTIONS = (K.S_W, K.S_RBUF, K.S_XF, K.S_EPREV, K.S_Y, K.S_YFF, K.S_YFB, K.S_SAT, K.S_S,
+                   K.S_E, K.S_EOLD, K.S_U, K.S_DH)
+
+
+class Controller:
+    """Base class: a concrete controller sets the class attributes and, where needed, :meth:`_design`.
+
+    Parameters
+    ----------
+    n_refs, n_act, n_err : int
+        R reference channels, M actuators, L error sensors.
+    path : ControlPath, optional
+        Model of the control path (L, M, n): filters the reference of filtered-x variants, gives the sign
+        and direction of sliding-mode feedback and, when ``model`` is not given, the ARX model of MPSMC.
+    model : ARXModel, optional
+        ARX model of the control path for MPSMC (overrides ``path.to_arx()``).
+    limit : float or (float, float), optional
+        Drive limits (symmetric magnitude, or (low, high)); saturation freezes adaptation of that
+        actuator and back-calculates MPSMC's input (anti-windup).
+    watchdog : Watchdog, optional
+    **params
+        The algorithm's parameters (see ``cls.Params``).
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    Params: ClassVar[type[Params]] = Params
+    ff_rule: ClassVar[int] = K.FF_NONE
+    fb_law: ClassVar[int] = K.FB_NONE
+    needs_path: ClassVar[bool] = False
+
+    def __init__(self, n_refs: int = 1, n_act: int = 1, n_err: int = 1, *, path: ControlPath | None = None,
+                 model: ARXModel | None = None, limit=None, watchdog: Watchdog | None = None, **params):
+        self.n_refs = check_int("n_refs", n_refs)
+        self.n_act = check_int("n_act", n_act)
+        self.n_err = check_int("n_err", n_err)
+        valid = [f.name for f in fields(self.Params)]
+        unknown = sorted(set(params) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown parameter {unknown[0]!r} for controller {self.name!r}; valid: {valid}")
+        self.params = self.Params(**params)
+        self.watchdog = watchdog if watchdog is not None else Watchdog()
+        self.limits = _limits(limit)
+        if path is not None:
+            if not isinstance(path, ControlPath):
+                raise ValueError(f"path must be a ControlPath, got {type(path).__name__}")
+            if (path.n_err, path.n_act) != (self.n_err, self.n_act):
+                raise ValueError(f"path has shape (L={path.n_err}, M={path.n_act}), controller has "
+                                 f"(L={self.n_err}, M={self.n_act})")
+        if self.needs_path and path is None:
+            raise ValueError(f"controller {self.name!r} needs a control-path model: pass path=ControlPath(...)")
+        self.path = path
+        self.model = model
+        self.filtered = bool(getattr(self.params, "filtered", False)) or (
+            self.needs_path and self.ff_rule != K.FF_NONE)
+        if self.filtered and path is None:
+            raise ValueError(f"filtered=True for {self.name!r} needs a control-path model (path=...)")
+        if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
+            raise ValueError(f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "
+                             f"needs n_act == n_err, got n_act={self.n_act}, n_err={self.n_err}; "
+                             "use filtered=True with a path model")
+        self._build()
+
+    # ---- construction ---------------------------------------------------------------------------------
+    def _design(self) -> dict[int, np.ndarray]:
+        """Design arrays of the feedback law by section (SMC direction, MPSMC matrices)."""
+        return {}
+
+    def _build(self) -> None:
+        M, R, L = self.n_act, self.n_refs, self.n_err
+        p = self.params
+        T = getattr(p, "taps", 1) if self.ff_rule != K.FF_NONE else 0
+        Ls = self.path.n_taps if self.filtered else 1
+        H = T + Ls - 1 if T else 0
+        design = self._design()
+        n = design[K.S_A].shape[0] if K.S_A in design else 0
+        nae = getattr(self, "_n_error_lags", 0)
+        sizes = {K.S_PAR: K.N_PAR, K.S_W: M * R * T, K.S_RBUF: R * H, K.S_XF: L * M * R * T if self.filtered else 0,
+                 K.S_SP: L * M * Ls if self.filtered else 0, K.S_EPREV: L, K.S_Y: M, K.S_YFF: M, K.S_YFB: M,
+                 K.S_SAT: M, K.S_GAM: M * L if self.fb_law == K.FB_SMC else 0,
+                 K.S_S: L if self.fb_law == K.FB_SMC else 0, K.S_E: n, K.S_EOLD: n, K.S_U: M if n else 0,
+                 K.S_KZ: M * (n + M) if n else 0, K.S_KD: M * n, K.S_A: n * n, K.S_B: n * M, K.S_DH: n}
+        offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
+        for s in range(K.N_SECTIONS):
+            offsets[s + 1] = offsets[s] + sizes[s]
+        self._ib = np.zeros(K.N_INT, dtype=np.int64)
+        self._fb = np.zeros(int(offsets[-1]), dtype=np.float64)
+        ib = self._ib
+        ib[K.I_M], ib[K.I_R], ib[K.I_T], ib[K.I_L], ib[K.I_LS], ib[K.I_H] = M, R, T, L, Ls, H
+        ib[K.I_FF], ib[K.I_FILT], ib[K.I_FB] = self.ff_rule, int(self.filtered), self.fb_law
+        ib[K.I_N], ib[K.I_NAE] = n, nae
+        ib[K.I_HAS_LIM] = int(self.limits is not None)
+        ib[K.I_NREFMAX] = self.watchdog.window
+        ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
+        par = self._section(K.S_PAR)
+        par[K.P_MU] = getattr(p, "mu", 0.0)
+        par[K.P_LEAK] = getattr(p, "leakage", 0.0)
+        par[K.P_ALPHA] = getattr(p, "alpha", 1.0)
+        par[K.P_GAIN] = getattr(p, "gain", 0.0)
+        par[K.P_EPS] = getattr(p, "epsilon", 1.0)
+        par[K.P_DELTA] = getattr(p, "delta", 0.0)
+        par[K.P_LO], par[K.P_HI] = self.limits if self.limits is not None else (-math.inf, math.inf)
+        wd = self.watchdog
+        par[K.P_WLIM], par[K.P_GROWTH2] = wd.weight_limit, 10.0 ** (wd.growth_db / 10.0)
+        par[K.P_FASTC], par[K.P_DRVLIM] = wd.fast_coef, wd.drive_limit
+        if self.filtered:
+            self._section(K.S_SP)[:] = self.path.fir.ravel()
+        for s, arr in design.items():
+            self._section(s)[:] = np.ravel(arr)
+        self._y = np.zeros(M)
+        self._rshape = (R,)
+        self._eshape = (L,)
+
+    def _section(self, s: int) -> np.ndarray:
+        return self._fb[self._ib[K.I_OFF + s] : self._ib[K.I_OFF + s + 1]]
+
+    # ---- streaming contract ---------------------------------------------------------------------------
+    def output(self, r) -> np.ndarray:
+        """Drive (M,) for reference sample ``r`` (R,)."""
+        if type(r) is not np.ndarray or r.dtype != np.float64 or r.shape != self._rshape:
+            r = _coerce("r", r, self._rshape)
+        K.output(self._ib, self._fb, r, self._y)
+        return self._y.copy()
+
+    def adapt(self, e) -> None:
+        """Adapt with the error (L,) measured after the last drive."""
+        if type(e) is not np.ndarray or e.dtype != np.float64 or e.shape != self._eshape:
+            e = _coerce("e", e, self._eshape)
+        K.adapt(self._ib, self._fb, e)
+
+    def update(self, e, r) -> np.ndarray:
+        """Fused tick: ``adapt(e)`` then ``output(r)``; returns the drive (M,)."""
+        if type(e) is not np.ndarray or e.dtype != np.float64 or e.shape != self._eshape:
+            e = _coerce("e", e, self._eshape)
+        if type(r) is not np.ndarray or r.dtype != np.float64 or r.shape != self._rshape:
+            r = _coerce("r", r, self._rshape)
+        K.update(self._ib, self._fb, e, r, self._y)
+        return self._y.copy()
+
+    def reset(self) -> None:
+        """Zero weights and histories, re-arm the watchdog; parameters and design are kept."""
+        for s in _STATE_SECTIONS:
+            self._section(s)[:] = 0.0
+        par = self._section(K.S_PAR)
+        par[K.P_MSF] = par[K.P_MSREF] = 0.0
+        for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF):
+            self._ib[i] = 0
+
+    # ---- inspection -----------------------------------------------------------------------------------
+    @property
+    def taps(self) -> int:
+        return int(self._ib[K.I_T])
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Copy of the adaptive FIR weights, shape (M, R, taps) (empty taps for pure feedback)."""
+        return self._section(K.S_W).reshape(self.n_act, self.n_refs, self.taps).copy()
+
+    @property
+    def n_samples(self) -> int:
+        """Samples adapted so far."""
+        return int(self._ib[K.I_K])
+
+    @property
+    def diverged(self) -> bool:
+        return bool(self._ib[K.I_DIV])
+
+    @property
+    def divergence(self) -> Divergence | None:
+        if not self._ib[K.I_DIV]:
+            return None
+        return Divergence(index=int(self._ib[K.I_DIVK]), reason=K.DIV_REASONS[int(self._ib[K.I_DIVWHY])])
+
+    @property
+    def feedforward_output(self) -> np.ndarray:
+        """Feedforward part y_F (M,) of the last drive."""
+        return self._section(K.S_YFF).copy()
+
+    @property
+    def feedback_output(self) -> np.ndarray:
+        """Feedback part (M,) of the last drive (sliding-mode or MPSMC), before limits."""
+        return self._section(K.S_YFB).copy()
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description: name, sizes, parameters, limits."""
+        return dict(name=self.name, n_refs=self.n_refs, n_act=self.n_act, n_err=self.n_err,
+                    filtered=self.filtered, params=asdict(self.params),
+                    limits=None if self.limits is None else list(self.limits))
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in asdict(self.params).items())
+        return f"{type(self).__name__}(R={self.n_refs}, M={self.n_act}, L={self.n_err}, {args})"
+
+
+def _coerce(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.size != shape[0]:
+        raise ValueError(f"{name} must have {shape[0]} element(s), got shape {arr.shape}")
+    return np.ascontiguousarray(arr.reshape(shape))
+
+
+def _limits(limit) -> tuple[float, float] | None:
+    if limit is None:
+        return None
+    if np.isscalar(limit):
+        v = check_float("limit", limit, 0.0, low_open=True)
+        return (-v, v)
+    lo_hi = check_array("limit", limit, shape=(2,))
+    if not lo_hi[0] < lo_hi[1]:
+        raise ValueError(f"limit must be (low, high) with low < high, got ({lo_hi[0]:g}, {lo_hi[1]:g})")
+    return float(lo_hi[0]), float(lo_hi[1])
