@@ -112,7 +112,7 @@ def design_mpsmc(model: ARXModel, alpha: float, horizon: int, lam: float) -> MPS
 class MPSMCParams(Params):
     alpha: float = pfield(2.0, low=0.0, low_open=True, doc="sliding surface s = alpha e_j + e_{j-1}")
     horizon: int = pfield(10, low=1, doc="receding horizon N (samples)")
-    lam: float = pfield(1.0, low=0.0, doc="input-change weight λ relative to trace(HᵀH)/(N M)")
+    lam: float = pfield(0.1, low=0.0, doc="input-change weight λ relative to trace(HᵀH)/(N M)")
     na: int = pfield(4, low=0, doc="ARX error lags when the model is fitted from the path")
     nb: int = pfield(4, low=1, doc="ARX input lags when the model is fitted from the path")
 

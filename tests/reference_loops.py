@@ -1,0 +1,407 @@
+"""Plain numpy per-sample reference implementations of the mslms controllers (test oracles).
+
+Written from the paper (Kim, Washington, Singh: multispectral LMS, eq. 11-41) and from the documented
+contract of :mod:`mslms.control`, never by calling its kernels.  Only plain data is taken from the
+library objects (a path's FIR array, an ARX model's coefficients, and, where the brief allows it, the
+A, B, Kz, Kd matrices of ``design_mpsmc``).
+
+Library sign convention: the error at a sensor is e = d + S y.  Every law below descends the gradient
+of that error, so the paper's ``w + mu u e`` becomes ``w - mu u e``.
+
+Per-sample contract reproduced here (one tick = ``output(r)``, true plant, ``adapt(e)``):
+
+output(r_k)
+    push r_k into the reference history u (R, taps + Ls - 1) (u[:, 0] = r_k);
+    filtered variants push x'_{l,m,q}(k) = sum_i S*_{l,m,i} u_{q,k-i} into their filtered history;
+    y_F,m = sum_{q,j} w_{m,q,j} u_{q,k-j};
+    sm-lms2 feedback:  y_fb = -gain * clip((Gamma s_prev) / epsilon, -1, 1), Gamma = G0^T / max|G0|;
+    MPSMC feedback:    d_hat = E - A E_old - B U (eq. 27), dU = -(Kz [E; U] + Kd d_hat) (eq. 24),
+                       y_fb = U + dU, then E_old <- E;
+    y = y_F + y_fb, clipped to the limits (saturated actuators flagged);
+    MPSMC stores U <- y_fb, or for a saturated actuator the input really applied, clip(y - y_F, lo, hi).
+
+adapt(e_k)
+    g = e_k (LMS, NLMS, FxLMS) or alpha (alpha e_k + e_{k-1}) (sm-lms1, eq. 35);
+    for every actuator that is not saturated:
+        w_m <- (1 - mu leak) w_m - step * grad_m,
+        grad_m = g_m u (unfiltered, sensor m paired with actuator m) or sum_l g_l x'_{l,m} (filtered),
+        step = mu, or mu / (delta + |x_m|^2) for NLMS (x_m the actuator's whole regressor);
+    sm-lms2: s <- alpha e_k + e_{k-1};
+    MPSMC: E <- [e_k, e_{k-1}, ..., U_k, U_{k-1}, ...] (error slots and input slots shifted);
+    e_{k-1} <- e_k.
+
+Watchdog (as documented in ``mslms.control.base.Watchdog``): non-finite inputs, non-finite or runaway
+weights (|w| > weight_limit), non-finite or runaway drive (|y| > drive_limit), or the fast mean square of
+the error above ``10^(growth_db/10)`` times its largest value over the first ``window`` samples with a
+non-zero error: stop adapting, drive zero from then on, remember the sample index.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FF_RULES = {"lms": "lms", "nlms": "nlms", "fxlms": "lms", "sm-lms1": "smlms1", "sm-lms2": "lms",
+            "mpsmc": None, "mpsm-lms": "lms"}
+FB_LAWS = {"lms": None, "nlms": None, "fxlms": None, "sm-lms1": None, "sm-lms2": "smc",
+           "mpsmc": "mpsmc", "mpsm-lms": "mpsmc"}
+
+
+def _fir_of(path) -> np.ndarray | None:
+    if path is None:
+        return None
+    h = np.asarray(getattr(path, "fir", path), dtype=float)
+    if h.ndim == 1:
+        h = h[None, None, :]
+    return h
+
+
+def dominant_tap(fir: np.ndarray) -> np.ndarray:
+    """The (L, M) impulse-response block with the largest Frobenius norm."""
+    norms = [np.sqrt(np.sum(fir[:, :, i] ** 2)) for i in range(fir.shape[2])]
+    return fir[:, :, int(np.argmax(norms))].copy()
+
+
+class ReferenceController:
+    """One controller of the library, written as a plain per-sample loop."""
+
+    def __init__(self, n_refs: int, n_act: int, n_err: int, *, ff: str | None = None, taps: int = 0,
+                 mu: float = 0.0, leakage: float = 0.0, alpha: float = 1.0, delta: float = 0.0,
+                 model_fir=None, fb: str | None = None, gain: float = 0.0, epsilon: float = 1.0,
+                 direction=None, mpsmc=None, limits=None, weight_limit: float = 1e8,
+                 drive_limit: float = 1e12, growth_db: float = 60.0, window: int = 1024,
+                 fast_coef: float = 1.0 / 64.0):
+        self.R, self.M, self.L = n_refs, n_act, n_err
+        self.ff, self.fb = ff, fb
+        self.T = taps if ff is not None else 0
+        self.mu, self.leak, self.alpha, self.delta = mu, leakage, alpha, delta
+        self.sfir = None if model_fir is None else np.asarray(model_fir, float)
+        self.filtered = self.sfir is not None and ff is not None
+        ls = self.sfir.shape[2] if self.filtered else 1
+        self.gain, self.eps = gain, epsilon
+        if fb == "smc":
+            self.direction = np.eye(n_act) if direction is None else np.asarray(direction, float)
+        self.limits = None if limits is None else (float(limits[0]), float(limits[1]))
+        self.wlim, self.dlim = weight_limit, drive_limit
+        self.growth = 10.0 ** (growth_db / 10.0)
+        self.window, self.fast = window, fast_coef
+        # state
+        self.w = np.zeros((n_act, n_refs, self.T))
+        self.u = np.zeros((n_refs, self.T + ls - 1 if self.T else 0))
+        self.xf = np.zeros((n_err, n_act, n_refs, self.T)) if self.filtered else None
+        self.e_prev = np.zeros(n_err)
+        self.s = np.zeros(n_err)
+        self.sat = np.zeros(n_act, dtype=bool)
+        if fb == "mpsmc":
+            self.A = np.asarray(mpsmc["A"], float)
+            self.B = np.asarray(mpsmc["B"], float)
+            self.Kz = np.asarray(mpsmc["Kz"], float)
+            self.Kd = np.asarray(mpsmc["Kd"], float)
+            self.nae = int(mpsmc["n_error_lags"])
+            n = self.A.shape[0]
+            self.nu = (n - n_err * self.nae) // n_act
+            self.E = np.zeros(n)
+            self.E_old = np.zeros(n)
+            self.U = np.zeros(n_act)
+        self.k = 0
+        self.div_index = None
+        self.div_why = None
+        self.ms_fast = 0.0
+        self.ms_ref = 0.0
+        self.n_ref = 0
+
+    # ------------------------------------------------------------------------------------------------
+    def _diverge(self, why: str) -> None:
+        self.div_index = self.k
+        self.div_why = why
+
+    @property
+    def diverged(self) -> bool:
+        return self.div_index is not None
+
+    def output(self, r) -> np.ndarray:
+        M = self.M
+        r = np.asarray(r, float).reshape(self.R)
+        if self.diverged:
+            return np.zeros(M)
+        if not np.all(np.isfinite(r)):
+            self._diverge("reference")
+            return np.zeros(M)
+        y_ff = np.zeros(M)
+        if self.ff is not None:
+            for q in range(self.R):
+                for i in range(self.u.shape[1] - 1, 0, -1):
+                    self.u[q, i] = self.u[q, i - 1]
+                self.u[q, 0] = r[q]
+            if self.filtered:
+                for l in range(self.L):
+                    for m in range(M):
+                        for q in range(self.R):
+                            for j in range(self.T - 1, 0, -1):
+                                self.xf[l, m, q, j] = self.xf[l, m, q, j - 1]
+                            acc = 0.0
+                            for i in range(self.sfir.shape[2]):
+                                acc += self.sfir[l, m, i] * self.u[q, i]
+                            self.xf[l, m, q, 0] = acc
+            for m in range(M):
+                acc = 0.0
+                for q in range(self.R):
+                    for j in range(self.T):
+                        acc += self.w[m, q, j] * self.u[q, j]
+                y_ff[m] = acc
+        y_fb = np.zeros(M)
+        if self.fb == "smc":
+            for m in range(M):
+                acc = 0.0
+                for l in range(self.L):
+                    acc += self.direction[m, l] * self.s[l]
+                y_fb[m] = -self.gain * min(max(acc / self.eps, -1.0), 1.0)
+        elif self.fb == "mpsmc":
+            d_hat = self.E - self.A @ self.E_old - self.B @ self.U  # eq. 27
+            z = np.concatenate([self.E, self.U])  # Z_j = [E_j; U_{j-1}]
+            du = -(self.Kz @ z + self.Kd @ d_hat)  # eq. 24
+            y_fb = self.U + du
+            self.E_old = self.E.copy()
+        y = y_ff + y_fb
+        self.sat = np.zeros(M, dtype=bool)
+        if self.limits is not None:
+            lo, hi = self.limits
+            self.sat = (y > hi) | (y < lo)
+            y = np.minimum(np.maximum(y, lo), hi)
+        if not np.all(np.isfinite(y)) or np.any(np.abs(y) > self.dlim):
+            self._diverge("drive")
+            return np.zeros(M)
+        if self.fb == "mpsmc":
+            applied = y_fb.copy()
+            if self.limits is not None:
+                lo, hi = self.limits
+                back = np.minimum(np.maximum(y - y_ff, lo), hi)
+                applied[self.sat] = back[self.sat]
+            self.U = applied
+        return y.copy()
+
+    def adapt(self, e) -> None:
+        e = np.asarray(e, float).reshape(self.L)
+        try:
+            self._adapt(e)
+        finally:
+            self.k += 1
+
+    def _adapt(self, e: np.ndarray) -> None:
+        if self.diverged:
+            return
+        if not np.all(np.isfinite(e)):
+            self._diverge("error")
+            return
+        ms = float(np.mean(e * e))
+        self.ms_fast += self.fast * (ms - self.ms_fast)
+        if self.n_ref < self.window:
+            if ms > 0.0:
+                self.n_ref += 1
+                self.ms_ref = max(self.ms_ref, self.ms_fast)
+        elif self.ms_fast > self.growth * self.ms_ref:
+            self._diverge("growth")
+            return
+        if self.ff is not None:
+            if self.ff == "smlms1":
+                g = self.alpha * (self.alpha * e + self.e_prev)  # eq. 35 in the library's sign
+            else:
+                g = e.copy()  # eq. 11 / 12
+            keep = 1.0 - self.mu * self.leak
+            for m in range(self.M):
+                if self.sat[m]:
+                    continue  # anti-windup: a saturated actuator does not adapt
+                if self.filtered:
+                    x = self.xf[:, m]  # (L, R, T)
+                    grad = np.zeros((self.R, self.T))
+                    for l in range(self.L):
+                        grad += g[l] * x[l]
+                else:
+                    x = self.u[:, : self.T]
+                    grad = g[m] * x
+                step = self.mu
+                if self.ff == "nlms":
+                    step = self.mu / (self.delta + float(np.sum(x * x)))
+                self.w[m] = keep * self.w[m] - step * grad
+            if not np.all(np.isfinite(self.w)):
+                self._diverge("weights non-finite")
+                return
+            if np.any(np.abs(self.w) > self.wlim):
+                self._diverge("weights ran away")
+                return
+        if self.fb == "smc":
+            self.s = self.alpha * e + self.e_prev
+        elif self.fb == "mpsmc":
+            L, M, nae, nu = self.L, self.M, self.nae, self.nu
+            errs = self.E[: L * nae].reshape(nae, L).copy()
+            ins = self.E[L * nae :].reshape(nu, M).copy()
+            errs = np.vstack([e[None, :], errs[:-1]])
+            if nu:
+                ins = np.vstack([self.U[None, :], ins[:-1]])
+            self.E = np.concatenate([errs.ravel(), ins.ravel()])
+        self.e_prev = e.copy()
+
+    def update(self, e, r) -> np.ndarray:
+        self.adapt(e)
+        return self.output(r)
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.w.copy()
+
+
+def make_reference(name: str, n_refs: int = 1, n_act: int = 1, n_err: int = 1, *, path=None, design=None,
+                   limit=None, watchdog=None, **params) -> ReferenceController:
+    """Reference twin of ``mslms.control.make_controller(name, ...)``.
+
+    ``design`` is the MPSMC design (an object or dict with A, B, Kz, Kd, n_error_lags); pass every
+    algorithm parameter explicitly (the reference has no defaults of its own to mirror).
+    """
+    ff, fb = FF_RULES[name], FB_LAWS[name]
+    fir = _fir_of(path)
+    filtered = name == "fxlms" or bool(params.get("filtered", False))
+    kw = {}
+    if ff is not None:
+        kw.update(taps=params["taps"], mu=params["mu"], leakage=params.get("leakage", 0.0))
+        if ff == "nlms":
+            kw["delta"] = params["delta"]
+        if ff == "smlms1":
+            kw["alpha"] = params["alpha"]
+        if filtered:
+            kw["model_fir"] = fir
+    if fb == "smc":
+        kw.update(gain=params["gain"], epsilon=params["epsilon"], alpha=params["alpha"])
+        if fir is not None:
+            g0 = dominant_tap(fir)
+            kw["direction"] = g0.T / np.max(np.abs(g0))
+    if fb == "mpsmc":
+        if not isinstance(design, dict):
+            design = {k: getattr(design, k) for k in ("A", "B", "Kz", "Kd", "n_error_lags")}
+        kw["mpsmc"] = design
+    if limit is not None:
+        kw["limits"] = (-abs(limit), abs(limit)) if np.isscalar(limit) else tuple(limit)
+    if watchdog is not None:
+        kw.update(weight_limit=watchdog.weight_limit, drive_limit=watchdog.drive_limit,
+                  growth_db=watchdog.growth_db, window=watchdog.window, fast_coef=watchdog.fast_coef)
+    return ReferenceController(n_refs, n_act, n_err, ff=ff, fb=fb, **kw)
+
+
+def run_reference(ctrl: ReferenceController, reference, disturbance, true_fir=None):
+    """Close the loop through a true FIR path: e_k = d_k + sum_{m,i} S_{l,m,i} y_{m,k-i}.
+
+    Returns (y (n, M), e (n, L), weights after each sample (n, M, R, T)).
+    """
+    r = np.asarray(reference, float)
+    d = np.asarray(disturbance, float)
+    r = r[:, None] if r.ndim == 1 else r
+    d = d[:, None] if d.ndim == 1 else d
+    n = r.shape[0]
+    S = np.eye(ctrl.M)[:, :, None] if true_fir is None else _fir_of(true_fir)
+    hist = np.zeros((ctrl.M, S.shape[2]))
+    ys = np.zeros((n, ctrl.M))
+    es = np.zeros((n, ctrl.L))
+    ws = np.zeros((n, *ctrl.w.shape))
+    for k in range(n):
+        y = ctrl.output(r[k])
+        hist[:, 1:] = hist[:, :-1].copy()
+        hist[:, 0] = y
+        e = d[k].copy()
+        for l in range(ctrl.L):
+            for m in range(ctrl.M):
+                for i in range(S.shape[2]):
+                    e[l] += S[l, m, i] * hist[m, i]
+        ctrl.adapt(e)
+        ys[k], es[k], ws[k] = y, e, ctrl.w
+    return ys, es, ws
+
+
+# ---- MPSMC design, directly from eq. 16-25 -------------------------------------------------------------
+def arx_error_state(a, b, min_error_lags: int = 2):
+    """E_j = [e_j..e_{j-na'+1}, u_j..u_{j-nb+2}] with e_{j+1} = -sum a_i e_{j+1-i} + sum b_i u_{j+1-i}.
+
+    Returns A, B (E_{j+1} = A E_j + B u_{j+1}) and na'.
+    """
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    na, nb = a.shape[0], b.shape[0]
+    L, M = b.shape[1], b.shape[2]
+    nae = max(na, min_error_lags)
+    nu = nb - 1
+    n = L * nae + M * nu
+    A = np.zeros((n, n))
+    B = np.zeros((n, M))
+
+    def eslot(i):  # e_{j-i}
+        return slice(i * L, (i + 1) * L)
+
+    def uslot(i):  # u_{j-i}
+        return slice(L * nae + i * M, L * nae + (i + 1) * M)
+
+    # new e_{j+1}
+    for i in range(1, na + 1):  # -a_i e_{j+1-i}, e_{j+1-i} is error slot i-1
+        A[eslot(0), eslot(i - 1)] = -a[i - 1]
+    B[eslot(0)] = b[0]  # b_0 u_{j+1}
+    for i in range(1, nb):  # b_i u_{j+1-i}: input slot i-1
+        A[eslot(0), uslot(i - 1)] = b[i]
+    for i in range(1, nae):  # e_{j+1-i} <- e_{j-(i-1)}
+        A[eslot(i), eslot(i - 1)] = np.eye(L)
+    if nu:
+        B[uslot(0)] = np.eye(M)  # u_{j+1}
+        for i in range(1, nu):
+            A[uslot(i), uslot(i - 1)] = np.eye(M)
+    return A, B, nae
+
+
+def eq24_matrices(A, B, n_err: int, alpha: float, N: int):
+    """Ahat, Bhat, Dhat (eq. 17-18), G (eq. 19), P, H, L (eq. 22) by their definitions."""
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n, M = B.shape
+    Lc = n_err
+    nz = n + M
+    Ahat = np.zeros((nz, nz))
+    Ahat[:n, :n] = A
+    Ahat[:n, n:] = B
+    Ahat[n:, n:] = np.eye(M)
+    Bhat = np.zeros((nz, M))
+    Bhat[:n] = B
+    Bhat[n:] = np.eye(M)
+    Dhat = np.zeros((nz, n))
+    Dhat[:n] = np.eye(n)
+    G = np.zeros((Lc, nz))
+    for l in range(Lc):
+        G[l, l] = alpha  # alpha e_j
+        G[l, Lc + l] = 1.0  # + e_{j-1}
+
+    def apow(p):
+        out = np.eye(nz)
+        for _ in range(p):
+            out = out @ Ahat
+        return out
+
+    P = np.zeros((N * Lc, nz))
+    H = np.zeros((N * Lc, N * M))
+    Lm = np.zeros((N * Lc, N * nz))
+    for i in range(N):  # block row i predicts S_{k+i+1}
+        P[i * Lc : (i + 1) * Lc] = G @ apow(i + 1)
+        for c in range(i + 1):
+            H[i * Lc : (i + 1) * Lc, c * M : (c + 1) * M] = G @ apow(i - c) @ Bhat
+            Lm[i * Lc : (i + 1) * Lc, c * nz : (c + 1) * nz] = G @ apow(i - c)
+    return dict(Ahat=Ahat, Bhat=Bhat, Dhat=Dhat, G=G, P=P, H=H, L=Lm)
+
+
+def eq24_delta_u(A, B, n_err: int, alpha: float, N: int, lam_rel: float, Z, d):
+    """Eq. 24 with the disturbance held over the horizon (eq. 26), dense inverse:
+
+    dU = -e1^T (H^T H + lam I)^-1 H^T (P Z + L (1_N kron Dhat) d),  lam = lam_rel trace(H^T H) / (N M).
+    """
+    mats = eq24_matrices(A, B, n_err, alpha, N)
+    P, H, Lm, Dhat = mats["P"], mats["H"], mats["L"], mats["Dhat"]
+    M = np.asarray(B).shape[1]
+    HtH = H.T @ H
+    lam = lam_rel * np.trace(HtH) / (N * M)
+    inv = np.linalg.inv(HtH + lam * np.eye(N * M))
+    d_future = np.kron(np.ones(N), np.asarray(d, float))  # [d, d, ..., d]
+    Dblk = np.kron(np.eye(N), Dhat)  # D̂ applied to each future step
+    rhs = P @ np.asarray(Z, float) + Lm @ (Dblk @ d_future)
+    full = -inv @ H.T @ rhs
+    return full[:M]  # e1^T picks ΔU_k
