@@ -13,6 +13,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# No reference counting inside the kernels: they never allocate, and NRT's atomic incref/decref on every
+# array handed to an inlined per-sample function would cost more than the arithmetic (measured 4-40x).
+_jit = njit(cache=True, _nrt=False)
+_inline = njit(cache=True, _nrt=False, inline="always")
+
 # ---- integer slots -------------------------------------------------------------------------------------
 I_M, I_R, I_T, I_L, I_LS, I_H = 0, 1, 2, 3, 4, 5  # actuators, references, taps, sensors, model taps, ref hist
 I_FF, I_FILT, I_FB = 6, 7, 8  # feedforward rule, filtered-x flag, feedback law
@@ -49,46 +54,83 @@ DIV_REASONS = {
 }
 
 
-@njit(cache=True, inline="always")
+@_inline
 def _sec(ib, fb, s):
     return fb[ib[I_OFF + s] : ib[I_OFF + s + 1]]
 
 
-@njit(cache=True)
-def _diverge(ib, fb, why):
+@_jit
+def _unpack(ib, fb):
+    """Typed views of every float section (built once per call or once per block, never per sample)."""
+    M, R, T, L, Ls, H = ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H]
+    n = ib[I_N]
+    lf = L if ib[I_FILT] != 0 else 0
+    mg = M if ib[I_FB] == FB_SMC else 0
+    mk = M if n > 0 else 0
+    return (
+        _sec(ib, fb, S_PAR),
+        _sec(ib, fb, S_W).reshape((M, R, T)),
+        _sec(ib, fb, S_RBUF).reshape((R, H)),
+        _sec(ib, fb, S_XF).reshape((lf, M, R, T)),
+        _sec(ib, fb, S_SP).reshape((lf, M, Ls)),
+        _sec(ib, fb, S_EPREV),
+        _sec(ib, fb, S_Y),
+        _sec(ib, fb, S_YFF),
+        _sec(ib, fb, S_YFB),
+        _sec(ib, fb, S_SAT),
+        _sec(ib, fb, S_GAM).reshape((mg, L)),
+        _sec(ib, fb, S_S),
+        _sec(ib, fb, S_E),
+        _sec(ib, fb, S_EOLD),
+        _sec(ib, fb, S_U),
+        _sec(ib, fb, S_KZ).reshape((mk, n + M)),
+        _sec(ib, fb, S_KD).reshape((mk, n)),
+        _sec(ib, fb, S_A).reshape((n, n)),
+        _sec(ib, fb, S_B).reshape((n, M)),
+        _sec(ib, fb, S_DH),
+    )
+
+
+@_inline
+def _cfg(ib):
+    """Sizes and modes as an integer tuple: loop-invariant locals for the compiler (no reloads)."""
+    return (ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H], ib[I_FF], ib[I_FILT], ib[I_FB],
+            ib[I_N], ib[I_NAE], ib[I_HAS_LIM])
+
+
+@_inline
+def _diverge(ib, st, why):
     ib[I_DIV] = 1
     ib[I_DIVK] = ib[I_K]
     ib[I_DIVWHY] = why
-    _sec(ib, fb, S_Y)[:] = 0.0
+    y = st[6]
+    for m in range(y.shape[0]):
+        y[m] = 0.0
 
 
-@njit(cache=True)
-def output(ib, fb, r, y_out):
-    """Take reference sample ``r`` (R,) and write the drive (M,) into ``y_out``."""
-    M, R, T, L, Ls, H = ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H]
+@_inline
+def _output(cfg, ib, st, r, t, y_out):
+    """Drive for reference row ``r[t]`` (R,) into ``y_out`` (M,)."""
+    M, R, T, L, Ls, H, ff, filt, fbl, n, nae, has_lim = cfg
     if ib[I_DIV] != 0:
-        y_out[:] = 0.0
+        for m in range(M):
+            y_out[m] = 0.0
         return
-    for i in range(R):
-        if not np.isfinite(r[i]):
-            _diverge(ib, fb, 6)
-            y_out[:] = 0.0
+    for q in range(R):
+        if not np.isfinite(r[t, q]):
+            _diverge(ib, st, 6)
+            for m in range(M):
+                y_out[m] = 0.0
             return
-    par = _sec(ib, fb, S_PAR)
-    y = _sec(ib, fb, S_Y)
-    yff = _sec(ib, fb, S_YFF)
-    yfb = _sec(ib, fb, S_YFB)
-    sat = _sec(ib, fb, S_SAT)
+    par, w, rbuf, xf, sp = st[0], st[1], st[2], st[3], st[4]
+    y, yff, yfb, sat = st[6], st[7], st[8], st[9]
 
-    if ib[I_FF] != FF_NONE:
-        rbuf = _sec(ib, fb, S_RBUF).reshape((R, H))
+    if ff != FF_NONE:
         for q in range(R):
             for i in range(H - 1, 0, -1):
                 rbuf[q, i] = rbuf[q, i - 1]
-            rbuf[q, 0] = r[q]
-        if ib[I_FILT] != 0:
-            sp = _sec(ib, fb, S_SP).reshape((L, M, Ls))
-            xf = _sec(ib, fb, S_XF).reshape((L, M, R, T))
+            rbuf[q, 0] = r[t, q]
+        if filt != 0:
             for l in range(L):
                 for m in range(M):
                     for q in range(R):
@@ -98,7 +140,6 @@ def output(ib, fb, r, y_out):
                         for i in range(Ls):
                             acc += sp[l, m, i] * rbuf[q, i]
                         xf[l, m, q, 0] = acc
-        w = _sec(ib, fb, S_W).reshape((M, R, T))
         for m in range(M):
             acc = 0.0
             for q in range(R):
@@ -106,12 +147,11 @@ def output(ib, fb, r, y_out):
                     acc += w[m, q, j] * rbuf[q, j]
             yff[m] = acc
     else:
-        yff[:] = 0.0
+        for m in range(M):
+            yff[m] = 0.0
 
-    fbl = ib[I_FB]
     if fbl == FB_SMC:
-        gam = _sec(ib, fb, S_GAM).reshape((M, L))
-        s = _sec(ib, fb, S_S)
+        gam, s = st[10], st[11]
         gain, eps = par[P_GAIN], par[P_EPS]
         for m in range(M):
             acc = 0.0
@@ -124,16 +164,7 @@ def output(ib, fb, r, y_out):
                 x = -1.0
             yfb[m] = -gain * x
     elif fbl == FB_MPSMC:
-        n = ib[I_N]
-        nz = n + M
-        E = _sec(ib, fb, S_E)
-        Eold = _sec(ib, fb, S_EOLD)
-        U = _sec(ib, fb, S_U)
-        A = _sec(ib, fb, S_A).reshape((n, n))
-        B = _sec(ib, fb, S_B).reshape((n, M))
-        Kz = _sec(ib, fb, S_KZ).reshape((M, nz))
-        Kd = _sec(ib, fb, S_KD).reshape((M, n))
-        dh = _sec(ib, fb, S_DH)
+        E, Eold, U, Kz, Kd, A, B, dh = st[12], st[13], st[14], st[15], st[16], st[17], st[18], st[19]
         # eq. 27: lumped disturbance of the last step, d_{j-1} = E_j - A E_{j-1} - B U_{j-1}
         for i in range(n):
             acc = E[i]
@@ -150,58 +181,59 @@ def output(ib, fb, r, y_out):
             for c in range(M):
                 acc += Kz[m, n + c] * U[c]
             yfb[m] = U[m] - acc
-        Eold[:] = E
+        for i in range(n):
+            Eold[i] = E[i]
     else:
-        yfb[:] = 0.0
+        for m in range(M):
+            yfb[m] = 0.0
 
     lo, hi = par[P_LO], par[P_HI]
-    has_lim = ib[I_HAS_LIM] != 0
     for m in range(M):
         v = yff[m] + yfb[m]
         sat[m] = 0.0
-        if has_lim:
+        if has_lim != 0:
             if v > hi:
                 v = hi
                 sat[m] = 1.0
             elif v < lo:
                 v = lo
                 sat[m] = 1.0
-        if not np.isfinite(v) or abs(v) > par[P_DRVLIM]:
-            _diverge(ib, fb, 5)
-            y_out[:] = 0.0
+        if not (abs(v) <= par[P_DRVLIM]):  # also NaN
+            _diverge(ib, st, 5)
+            for k in range(M):
+                y_out[k] = 0.0
             return
         y[m] = v
     if fbl == FB_MPSMC:
-        U = _sec(ib, fb, S_U)
+        U = st[14]
         for m in range(M):
             u = yfb[m]
             if sat[m] != 0.0:  # anti-windup: remember the feedback input that was really applied
-                u = y[m] - yff[m]
-                u = min(max(u, lo), hi)
+                u = min(max(y[m] - yff[m], lo), hi)
             U[m] = u
-    y_out[:] = y
+    for m in range(M):
+        y_out[m] = y[m]
 
 
-@njit(cache=True)
-def adapt(ib, fb, e):
-    """Adapt with the error ``e`` (L,) measured after the last drive; counts the sample even when
-    diverged, so the sample index stays the global one."""
-    _adapt(ib, fb, e)
+@_inline
+def _adapt(cfg, ib, st, e, t):
+    """Adapt with error row ``e[t]`` (L,); counts the sample even when diverged (global index)."""
+    if ib[I_DIV] == 0:
+        _adapt_live(cfg, ib, st, e, t)
     ib[I_K] += 1
 
 
-@njit(cache=True)
-def _adapt(ib, fb, e):
-    if ib[I_DIV] != 0:
-        return
-    M, R, T, L, H = ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_H]
-    par = _sec(ib, fb, S_PAR)
+@_inline
+def _adapt_live(cfg, ib, st, e, t):
+    M, R, T, L, Ls, H, ff, filt, fbl, n, nae, has_lim = cfg
+    par, eprev = st[0], st[5]
     ms = 0.0
     for l in range(L):
-        if not np.isfinite(e[l]):
-            _diverge(ib, fb, 1)
+        v = e[t, l]
+        if not np.isfinite(v):
+            _diverge(ib, st, 1)
             return
-        ms += e[l] * e[l]
+        ms += v * v
     ms /= L
     # watchdog: fast mean square against the level seen while the controller started
     par[P_MSF] += par[P_FASTC] * (ms - par[P_MSF])
@@ -211,24 +243,14 @@ def _adapt(ib, fb, e):
             if par[P_MSF] > par[P_MSREF]:
                 par[P_MSREF] = par[P_MSF]
     elif par[P_MSF] > par[P_GROWTH2] * par[P_MSREF]:
-        _diverge(ib, fb, 4)
+        _diverge(ib, st, 4)
         return
 
-    eprev = _sec(ib, fb, S_EPREV)
-    ff = ib[I_FF]
     if ff != FF_NONE:
-        w = _sec(ib, fb, S_W).reshape((M, R, T))
-        rbuf = _sec(ib, fb, S_RBUF).reshape((R, H))
-        sat = _sec(ib, fb, S_SAT)
+        w, rbuf, xf, sat = st[1], st[2], st[3], st[9]
         mu, alpha = par[P_MU], par[P_ALPHA]
         keep = 1.0 - mu * par[P_LEAK]
-        g = np.empty(L)
-        for l in range(L):
-            g[l] = alpha * (alpha * e[l] + eprev[l]) if ff == FF_SMLMS1 else e[l]  # eq. 35 or eq. 11-12
-        filt = ib[I_FILT] != 0
-        xf = _sec(ib, fb, S_XF).reshape((L if filt else 0, M, R, T))
         wmax = 0.0
-        bad = False
         for m in range(M):
             if sat[m] != 0.0:  # anti-windup: no adaptation while this actuator is saturated
                 continue
@@ -237,44 +259,44 @@ def _adapt(ib, fb, e):
                 pw = 0.0
                 for q in range(R):
                     for j in range(T):
-                        if filt:
+                        if filt != 0:
                             for l in range(L):
                                 pw += xf[l, m, q, j] * xf[l, m, q, j]
                         else:
                             pw += rbuf[q, j] * rbuf[q, j]
                 step = mu / (par[P_DELTA] + pw)
-            for q in range(R):
-                for j in range(T):
-                    if filt:
+            if filt != 0:
+                for q in range(R):
+                    for j in range(T):
                         grad = 0.0
                         for l in range(L):
-                            grad += g[l] * xf[l, m, q, j]
-                    else:
-                        grad = g[m] * rbuf[q, j]
-                    v = keep * w[m, q, j] - step * grad
-                    w[m, q, j] = v
-                    a = abs(v)
-                    if a > wmax:
-                        wmax = a
-                    elif not (a < np.inf):  # NaN or inf
-                        bad = True
-        if bad or not (wmax < np.inf):
-            _diverge(ib, fb, 2)
-            return
-        if wmax > par[P_WLIM]:
-            _diverge(ib, fb, 3)
+                            el = e[t, l]
+                            if ff == FF_SMLMS1:  # eq. 35: alpha (alpha e_k + e_{k-1})
+                                el = alpha * (alpha * el + eprev[l])
+                            grad += el * xf[l, m, q, j]
+                        v = keep * w[m, q, j] - step * grad
+                        w[m, q, j] = v
+                        wmax = max(wmax, abs(v))
+            else:
+                g = e[t, m]
+                if ff == FF_SMLMS1:
+                    g = alpha * (alpha * g + eprev[m])
+                for q in range(R):
+                    for j in range(T):
+                        v = keep * w[m, q, j] - step * g * rbuf[q, j]
+                        w[m, q, j] = v
+                        wmax = max(wmax, abs(v))
+        if not (wmax <= par[P_WLIM]):  # NaN compares false: caught here too
+            _diverge(ib, st, 2 if not (wmax < np.inf) or wmax != wmax else 3)
             return
 
-    fbl = ib[I_FB]
     if fbl == FB_SMC:
-        s = _sec(ib, fb, S_S)
+        s = st[11]
         alpha = par[P_ALPHA]
         for l in range(L):
-            s[l] = alpha * e[l] + eprev[l]  # eq. 37 surface
+            s[l] = alpha * e[t, l] + eprev[l]  # eq. 37 surface
     elif fbl == FB_MPSMC:
-        n, nae = ib[I_N], ib[I_NAE]
-        E = _sec(ib, fb, S_E)
-        U = _sec(ib, fb, S_U)
+        E, U = st[12], st[14]
         nu = (n - L * nae) // M
         base = L * nae
         for i in range(nu - 1, 0, -1):
@@ -287,52 +309,68 @@ def _adapt(ib, fb, e):
             for c in range(L):
                 E[i * L + c] = E[(i - 1) * L + c]
         for c in range(L):
-            E[c] = e[c]
+            E[c] = e[t, c]
     for l in range(L):
-        eprev[l] = e[l]
+        eprev[l] = e[t, l]
 
 
-@njit(cache=True)
+@_jit
+def output(ib, fb, r, y_out):
+    """Streaming: take reference sample ``r`` (R,) and write the drive (M,) into ``y_out``."""
+    _output(_cfg(ib), ib, _unpack(ib, fb), r.reshape((1, r.shape[0])), 0, y_out)
+
+
+@_jit
+def adapt(ib, fb, e):
+    """Streaming: adapt with the error ``e`` (L,) measured after the last drive."""
+    _adapt(_cfg(ib), ib, _unpack(ib, fb), e.reshape((1, e.shape[0])), 0)
+
+
+@_jit
 def update(ib, fb, e, r, y_out):
     """Fused closed-loop tick: adapt with the error of the last drive, then give the next drive."""
-    adapt(ib, fb, e)
-    output(ib, fb, r, y_out)
+    _adapt(_cfg(ib), ib, _unpack(ib, fb), e.reshape((1, e.shape[0])), 0)
+    _output(ib, st, r.reshape((1, r.shape[0])), 0, y_out)
 
 
-@njit(cache=True)
-def path_step(fir, yh, y, d, e_out):
-    """True-plant FIR at signal level: push drive ``y`` (M,) into history ``yh`` (M, n), e = d + h * y."""
+@_inline
+def _path(fir, yh, y, d, e, t):
     L, M, n = fir.shape
     for m in range(M):
         for i in range(n - 1, 0, -1):
             yh[m, i] = yh[m, i - 1]
         yh[m, 0] = y[m]
     for l in range(L):
-        acc = d[l]
+        acc = d[t, l]
         for m in range(M):
             for i in range(n):
                 acc += fir[l, m, i] * yh[m, i]
-        e_out[l] = acc
+        e[t, l] = acc
 
 
-@njit(cache=True)
+@_jit
+def path_step(fir, yh, y, d, e_out):
+    """True-plant FIR at signal level: push drive ``y`` (M,) into history ``yh`` (M, n), e = d + h * y."""
+    _path(fir, yh, y, d.reshape((1, d.shape[0])), e_out.reshape((1, e_out.shape[0])), 0)
+
+
+@_jit
 def run_block(ib, fb, r, d, fir, yh, y_out, e_out, w_out, record_every, k0):
-    """Run ``output`` / plant / ``adapt`` over a block; record flattened weights every ``record_every``.
+    """Run output / plant / adapt over a block; record flattened weights every ``record_every``.
 
-    ``k0`` is the global index of the block's first sample so that chunked runs record the same rows.
-    Returns the number of weight rows written.
+    The same inlined per-sample code as the streaming calls, on views built once.  ``k0`` is the global
+    index of the block's first sample so that chunked runs record the same rows.  Returns the number
+    of weight rows written.
     """
-    n = r.shape[0]
-    M = ib[I_M]
-    y = np.zeros(M)
-    wsec = _sec(ib, fb, S_W)
+    cfg, st = _cfg(ib), _unpack(ib, fb)
+    wflat = _sec(ib, fb, S_W)
     nrec = 0
-    for t in range(n):
-        output(ib, fb, r[t], y)
-        path_step(fir, yh, y, d[t], e_out[t])
-        adapt(ib, fb, e_out[t])
-        y_out[t] = y
+    for t in range(r.shape[0]):
+        _output(cfg, ib, st, r, t, y_out[t])
+        _path(fir, yh, y_out[t], d, e_out, t)
+        _adapt(cfg, ib, st, e_out, t)
         if (k0 + t) % record_every == 0:
-            w_out[nrec] = wsec
+            for i in range(wflat.shape[0]):
+                w_out[nrec, i] = wflat[i]
             nrec += 1
     return nrec
