@@ -64,8 +64,13 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("paper", help="reproduce the paper's signal-level cases (tones, AM, FM)")
     pp.add_argument("--out", default="results/paper", help="output folder (default: results/paper)")
     pp.add_argument("--quick", action="store_true", help="short runs (0.1 s) for smoke tests")
-    pp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a parameter, e.g. --set lam=0.01 (repeatable)")
+    pp.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter, e.g. --set lam=0.01 (repeatable)",
+    )
     pp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     pp.set_defaults(func=_cmd_paper)
     pl = sub.add_parser("list", help="list the registered controllers and their parameters")

@@ -56,12 +56,24 @@ class PaperConfig:
     am_depth: float = 0.8
     fm_index: float = 2.0
     algorithms: tuple[str, ...] = ("lms", "fxlms", "sm-lms1", "sm-lms2", "mpsm-lms")
-    robustness: tuple[PlantVariant, ...] = field(default_factory=lambda: (
-        PlantVariant(label="softer: wn=640Hz zeta=0.05, path 2.5kHz x0.8", wn_hz=640.0, zeta=0.05,
-                     path_bandwidth_hz=2500.0, path_gain=0.8),
-        PlantVariant(label="stiffer: wn=960Hz zeta=0.2, path 10kHz x1.25", wn_hz=960.0, zeta=0.2,
-                     path_bandwidth_hz=10000.0, path_gain=1.25),
-    ))
+    robustness: tuple[PlantVariant, ...] = field(
+        default_factory=lambda: (
+            PlantVariant(
+                label="softer: wn=640Hz zeta=0.05, path 2.5kHz x0.8",
+                wn_hz=640.0,
+                zeta=0.05,
+                path_bandwidth_hz=2500.0,
+                path_gain=0.8,
+            ),
+            PlantVariant(
+                label="stiffer: wn=960Hz zeta=0.2, path 10kHz x1.25",
+                wn_hz=960.0,
+                zeta=0.2,
+                path_bandwidth_hz=10000.0,
+                path_gain=1.25,
+            ),
+        )
+    )
 
     def __post_init__(self):
         check_float("fs_hz", self.fs_hz, 4000.0)
@@ -128,7 +140,7 @@ def _controller_kwargs(cfg: PaperConfig, algo: str, model: ControlPath) -> dict:
 
 def run_case(cfg: PaperConfig, case: str, algo: str, plant: PlantVariant | None = None) -> CaseRun:
     """Run ``algo`` on ``case``; the controller is always designed on the nominal plant of ``cfg``."""
-    n = int(round(cfg.duration_s * cfg.fs_hz))
+    n = round(cfg.duration_s * cfg.fs_hz)
     x, u = paper_case(case, n, cfg.fs_hz, cfg.am_depth, cfg.fm_index)
     wn, zeta = (cfg.wn_hz, cfg.zeta) if plant is None else (plant.wn_hz, plant.zeta)
     b, a = second_order_plant(wn, zeta, cfg.fs_hz)
@@ -153,8 +165,9 @@ class PaperResult:
         return {
             "fs_hz": cfg.fs_hz,
             "cases": {c: {a: entry(r) for a, r in algos.items()} for c, algos in self.runs.items()},
-            "robustness": {p: {c: {"mpsm-lms": entry(r)} for c, r in cases.items()}
-                           for p, cases in self.robustness.items()},
+            "robustness": {
+                p: {c: {"mpsm-lms": entry(r)} for c, r in cases.items()} for p, cases in self.robustness.items()
+            },
             "parameters": {k: v for k, v in asdict(cfg).items() if k != "robustness"}
             | {"robustness_plants": [asdict(p) for p in cfg.robustness]},
         }

@@ -63,11 +63,24 @@ def _kwargs(name, path, mimo):
     return kw
 
 
-def _rate(fn, n, seconds):
-    fn()  # compile / warm up
+def _block(ctrl, r, d, path):
+    ctrl.reset()
+    run_signal(ctrl, r, d, path=path, record_every=r.shape[0])
+
+
+def _stream(ctrl, r, d, n):
+    """Per-sample fused calls, as a closed loop makes them (the error fed open loop: the cost is the call)."""
+    ctrl.reset()
+    y = np.zeros(ctrl.n_act)
+    for k in range(n):
+        ctrl.update(d[k], r[k], out=y)
+
+
+def _rate(fn, n, seconds, *args):
+    fn(*args)  # compile / warm up
     reps, t0 = 0, time.perf_counter()
     while True:
-        fn()
+        fn(*args)
         reps += 1
         dt = time.perf_counter() - t0
         if dt > seconds:
@@ -81,7 +94,7 @@ def main():
     names = ["lms", "nlms", "fxlms", "sm-lms1", "sm-lms2", "mpsmc", "mpsm-lms"]
     n_block, n_stream = 200_000, 20_000
     r1, d1 = _signals(n_block, 1, 1)
-    base = _rate(lambda: numpy_lms(r1[:n_stream, 0], d1[:n_stream, 0], 2, 0.01), n_stream, args.seconds)
+    base = _rate(numpy_lms, n_stream, args.seconds, r1[:n_stream, 0], d1[:n_stream, 0], 2, 0.01)
     rows = [("numpy per-sample LMS (baseline)", "SISO", "stream", base)]
     for mimo in (False, True):
         R = M = L = 4 if mimo else 1
@@ -93,20 +106,9 @@ def main():
             ctrl = make_controller(name, R, M, L, **_kwargs(name, path, mimo))
             nb = n_block if not mimo else n_block // 10
 
-            def block(ctrl=ctrl, nb=nb):
-                ctrl.reset()
-                run_signal(ctrl, r[:nb], d[:nb], path=path, record_every=nb)
-
-            def stream(ctrl=ctrl):
-                ctrl.reset()
-                e = np.zeros(L)
-                for k in range(n_stream):
-                    y = ctrl.update(e, r[k])
-                    e = d[k] + path.fir[:, :, 1] @ y  # a cheap stand-in plant: the cost is the call
-
             tag = "4x4x4" if mimo else "SISO"
-            rows.append((name, tag, "block", _rate(block, nb, args.seconds)))
-            rows.append((name, tag, "stream", _rate(stream, n_stream, args.seconds)))
+            rows.append((name, tag, "block", _rate(_block, nb, args.seconds, ctrl, r[:nb], d[:nb], path)))
+            rows.append((name, tag, "stream", _rate(_stream, n_stream, args.seconds, ctrl, r, d, n_stream)))
     print(f"{'controller':<34}{'size':<7}{'form':<8}{'samples/s':>14}{'us/sample':>11}{'x baseline':>12}")
     for name, tag, form, rate in rows:
         print(f"{name:<34}{tag:<7}{form:<8}{rate:>14,.0f}{1e6 / rate:>11.3f}{rate / base:>12.1f}")

@@ -33,9 +33,11 @@ def _line_amplitude(x, f, fs):
 
 @pytest.mark.parametrize(
     "case, lines, absent",
-    [("tones", {850: 1, 1000: 1, 1150: 1}, [120, 1500]),
-     ("am", {1500: 1, 1380: 0.4, 1620: 0.4}, [120, 1000]),
-     ("fm", {1500: 0.2239, 1380: 0.5767, 1620: 0.5767}, [120])],  # Bessel J0(2), J1(2)
+    [
+        ("tones", {850: 1, 1000: 1, 1150: 1}, [120, 1500]),
+        ("am", {1500: 1, 1380: 0.4, 1620: 0.4}, [120, 1000]),
+        ("fm", {1500: 0.2239, 1380: 0.5767, 1620: 0.5767}, [120]),
+    ],  # Bessel J0(2), J1(2)
 )
 def test_paper_case_spectra(case, lines, absent):
     fs, n = 20000.0, 20000  # 1 s: every line an integer number of periods
@@ -85,16 +87,33 @@ def test_paper_quick_writes_documented_json(tmp_path, capsys):
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
 
 
-@pytest.mark.parametrize("override, words", [
-    ("lam=-1", ["lam", "-1", ">= 0"]),
-    ("mu=0", ["mu", "0", "> 0"]),
-    ("horizon=0", ["horizon", "0", ">= 1"]),
-    ("nosuch=1", ["nosuch", "valid"]),
-    ("taps", ["key=value"]),
-])
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("lam=-1", ["lam", "-1", ">= 0"]),
+        ("mu=0", ["mu", "0", "> 0"]),
+        ("horizon=0", ["horizon", "0", ">= 1"]),
+        ("nosuch=1", ["nosuch", "valid"]),
+        ("taps", ["key=value"]),
+    ],
+)
 def test_paper_bad_override_exits_2_with_one_line(override, words, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "mslms.cli", "paper", "--quick", "--no-figures",
-                           "--out", str(tmp_path), "--set", override], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mslms.cli",
+            "paper",
+            "--quick",
+            "--no-figures",
+            "--out",
+            str(tmp_path),
+            "--set",
+            override,
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr

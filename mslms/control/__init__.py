@@ -28,7 +28,20 @@ from .registry import CONTROLLERS, controller_names, get_controller, make_contro
 from .simulate import PathSimulator, SignalResult, run_signal
 
 __all__ = [
-    "CONTROLLERS", "ARXModel", "ControlPath", "Controller", "Divergence", "MPSMCDesign", "Params",
-    "PathSimulator", "SignalResult", "Watchdog", "controller_names", "design_mpsmc", "get_controller",
-    "make_controller", "register", "run_signal",
+    "CONTROLLERS",
+    "ARXModel",
+    "ControlPath",
+    "Controller",
+    "Divergence",
+    "MPSMCDesign",
+    "Params",
+    "PathSimulator",
+    "SignalResult",
+    "Watchdog",
+    "controller_names",
+    "design_mpsmc",
+    "get_controller",
+    "make_controller",
+    "register",
+    "run_signal",
 ]

@@ -103,8 +103,21 @@ class Divergence:
     reason: str
 
 
-_STATE_SECTIONS = (K.S_W, K.S_RBUF, K.S_XF, K.S_EPREV, K.S_Y, K.S_YFF, K.S_YFB, K.S_SAT, K.S_S,
-                   K.S_E, K.S_EOLD, K.S_U, K.S_DH)
+_STATE_SECTIONS = (
+    K.S_W,
+    K.S_RBUF,
+    K.S_XF,
+    K.S_EPREV,
+    K.S_Y,
+    K.S_YFF,
+    K.S_YFB,
+    K.S_SAT,
+    K.S_S,
+    K.S_E,
+    K.S_EOLD,
+    K.S_U,
+    K.S_DH,
+)
 
 
 class Controller:
@@ -134,8 +147,18 @@ class Controller:
     fb_law: ClassVar[int] = K.FB_NONE
     needs_path: ClassVar[bool] = False
 
-    def __init__(self, n_refs: int = 1, n_act: int = 1, n_err: int = 1, *, path: ControlPath | None = None,
-                 model: ARXModel | None = None, limit=None, watchdog: Watchdog | None = None, **params):
+    def __init__(
+        self,
+        n_refs: int = 1,
+        n_act: int = 1,
+        n_err: int = 1,
+        *,
+        path: ControlPath | None = None,
+        model: ARXModel | None = None,
+        limit=None,
+        watchdog: Watchdog | None = None,
+        **params,
+    ):
         self.n_refs = check_int("n_refs", n_refs)
         self.n_act = check_int("n_act", n_act)
         self.n_err = check_int("n_err", n_err)
@@ -150,20 +173,22 @@ class Controller:
             if not isinstance(path, ControlPath):
                 raise ValueError(f"path must be a ControlPath, got {type(path).__name__}")
             if (path.n_err, path.n_act) != (self.n_err, self.n_act):
-                raise ValueError(f"path has shape (L={path.n_err}, M={path.n_act}), controller has "
-                                 f"(L={self.n_err}, M={self.n_act})")
+                raise ValueError(
+                    f"path has shape (L={path.n_err}, M={path.n_act}), controller has (L={self.n_err}, M={self.n_act})"
+                )
         if self.needs_path and path is None:
             raise ValueError(f"controller {self.name!r} needs a control-path model: pass path=ControlPath(...)")
         self.path = path
         self.model = model
-        self.filtered = bool(getattr(self.params, "filtered", False)) or (
-            self.needs_path and self.ff_rule != K.FF_NONE)
+        self.filtered = bool(getattr(self.params, "filtered", False)) or (self.needs_path and self.ff_rule != K.FF_NONE)
         if self.filtered and path is None:
             raise ValueError(f"filtered=True for {self.name!r} needs a control-path model (path=...)")
         if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
-            raise ValueError(f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "
-                             f"needs n_act == n_err, got n_act={self.n_act}, n_err={self.n_err}; "
-                             "use filtered=True with a path model")
+            raise ValueError(
+                f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "
+                f"needs n_act == n_err, got n_act={self.n_act}, n_err={self.n_err}; "
+                "use filtered=True with a path model"
+            )
         self._build()
 
     # ---- construction ---------------------------------------------------------------------------------
@@ -180,11 +205,28 @@ class Controller:
         design = self._design()
         n = design[K.S_A].shape[0] if K.S_A in design else 0
         nae = getattr(self, "_n_error_lags", 0)
-        sizes = {K.S_PAR: K.N_PAR, K.S_W: M * R * T, K.S_RBUF: R * H, K.S_XF: L * M * R * T if self.filtered else 0,
-                 K.S_SP: L * M * Ls if self.filtered else 0, K.S_EPREV: L, K.S_Y: M, K.S_YFF: M, K.S_YFB: M,
-                 K.S_SAT: M, K.S_GAM: M * L if self.fb_law == K.FB_SMC else 0,
-                 K.S_S: L if self.fb_law == K.FB_SMC else 0, K.S_E: n, K.S_EOLD: n, K.S_U: M if n else 0,
-                 K.S_KZ: M * (n + M) if n else 0, K.S_KD: M * n, K.S_A: n * n, K.S_B: n * M, K.S_DH: n}
+        sizes = {
+            K.S_PAR: K.N_PAR,
+            K.S_W: M * R * T,
+            K.S_RBUF: R * H,
+            K.S_XF: L * M * R * T if self.filtered else 0,
+            K.S_SP: L * M * Ls if self.filtered else 0,
+            K.S_EPREV: L,
+            K.S_Y: M,
+            K.S_YFF: M,
+            K.S_YFB: M,
+            K.S_SAT: M,
+            K.S_GAM: M * L if self.fb_law == K.FB_SMC else 0,
+            K.S_S: L if self.fb_law == K.FB_SMC else 0,
+            K.S_E: n,
+            K.S_EOLD: n,
+            K.S_U: M if n else 0,
+            K.S_KZ: M * (n + M) if n else 0,
+            K.S_KD: M * n,
+            K.S_A: n * n,
+            K.S_B: n * M,
+            K.S_DH: n,
+        }
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         for s in range(K.N_SECTIONS):
             offsets[s + 1] = offsets[s] + sizes[s]
@@ -222,25 +264,34 @@ class Controller:
     # ---- streaming contract ---------------------------------------------------------------------------
     def output(self, r) -> np.ndarray:
         """Drive (M,) for reference sample ``r`` (R,)."""
-        if type(r) is not np.ndarray or r.dtype != np.float64 or r.shape != self._rshape:
+        if r.__class__ is not np.ndarray or r.dtype is not _F64 or r.shape != self._rshape:
             r = _coerce("r", r, self._rshape)
         K.output(self._ib, self._fb, r, self._y)
         return self._y.copy()
 
     def adapt(self, e) -> None:
         """Adapt with the error (L,) measured after the last drive."""
-        if type(e) is not np.ndarray or e.dtype != np.float64 or e.shape != self._eshape:
+        if e.__class__ is not np.ndarray or e.dtype is not _F64 or e.shape != self._eshape:
             e = _coerce("e", e, self._eshape)
         K.adapt(self._ib, self._fb, e)
 
-    def update(self, e, r) -> np.ndarray:
-        """Fused tick: ``adapt(e)`` then ``output(r)``; returns the drive (M,)."""
-        if type(e) is not np.ndarray or e.dtype != np.float64 or e.shape != self._eshape:
+    def update(self, e, r, out: np.ndarray | None = None) -> np.ndarray:
+        """Fused closed-loop tick: ``adapt(e)`` then ``output(r)``.
+
+        Returns the drive (M,); written into ``out`` (float64, shape (M,)) when given, which saves a copy
+        in a simulation loop, else a new array.
+        """
+        if e.__class__ is not np.ndarray or e.dtype is not _F64 or e.shape != self._eshape:
             e = _coerce("e", e, self._eshape)
-        if type(r) is not np.ndarray or r.dtype != np.float64 or r.shape != self._rshape:
+        if r.__class__ is not np.ndarray or r.dtype is not _F64 or r.shape != self._rshape:
             r = _coerce("r", r, self._rshape)
-        K.update(self._ib, self._fb, e, r, self._y)
-        return self._y.copy()
+        if out is None:
+            K.update(self._ib, self._fb, e, r, self._y)
+            return self._y.copy()
+        if out.__class__ is not np.ndarray or out.dtype is not _F64 or out.shape != self._y.shape:
+            raise ValueError(f"out must be a float64 array of shape {self._y.shape}")
+        K.update(self._ib, self._fb, e, r, out)
+        return out
 
     def reset(self) -> None:
         """Zero weights and histories, re-arm the watchdog; parameters and design are kept."""
@@ -288,13 +339,22 @@ class Controller:
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: name, sizes, parameters, limits."""
-        return dict(name=self.name, n_refs=self.n_refs, n_act=self.n_act, n_err=self.n_err,
-                    filtered=self.filtered, params=asdict(self.params),
-                    limits=None if self.limits is None else list(self.limits))
+        return dict(
+            name=self.name,
+            n_refs=self.n_refs,
+            n_act=self.n_act,
+            n_err=self.n_err,
+            filtered=self.filtered,
+            params=asdict(self.params),
+            limits=None if self.limits is None else list(self.limits),
+        )
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in asdict(self.params).items())
         return f"{type(self).__name__}(R={self.n_refs}, M={self.n_act}, L={self.n_err}, {args})"
+
+
+_F64 = np.dtype(np.float64)
 
 
 def _coerce(name: str, value, shape: tuple[int, ...]) -> np.ndarray:

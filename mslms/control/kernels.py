@@ -33,8 +33,28 @@ FF_NONE, FF_LMS, FF_NLMS, FF_SMLMS1 = 0, 1, 2, 3
 FB_NONE, FB_SMC, FB_MPSMC = 0, 1, 2
 
 # ---- float sections ------------------------------------------------------------------------------------
-(S_PAR, S_W, S_RBUF, S_XF, S_SP, S_EPREV, S_Y, S_YFF, S_YFB, S_SAT, S_GAM, S_S,
- S_E, S_EOLD, S_U, S_KZ, S_KD, S_A, S_B, S_DH) = range(20)
+(
+    S_PAR,
+    S_W,
+    S_RBUF,
+    S_XF,
+    S_SP,
+    S_EPREV,
+    S_Y,
+    S_YFF,
+    S_YFB,
+    S_SAT,
+    S_GAM,
+    S_S,
+    S_E,
+    S_EOLD,
+    S_U,
+    S_KZ,
+    S_KD,
+    S_A,
+    S_B,
+    S_DH,
+) = range(20)
 N_SECTIONS = 20
 
 # ---- parameter slots inside S_PAR ----------------------------------------------------------------------
@@ -94,8 +114,20 @@ def _unpack(ib, fb):
 @_inline
 def _cfg(ib):
     """Sizes and modes as an integer tuple: loop-invariant locals for the compiler (no reloads)."""
-    return (ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H], ib[I_FF], ib[I_FILT], ib[I_FB],
-            ib[I_N], ib[I_NAE], ib[I_HAS_LIM])
+    return (
+        ib[I_M],
+        ib[I_R],
+        ib[I_T],
+        ib[I_L],
+        ib[I_LS],
+        ib[I_H],
+        ib[I_FF],
+        ib[I_FILT],
+        ib[I_FB],
+        ib[I_N],
+        ib[I_NAE],
+        ib[I_HAS_LIM],
+    )
 
 
 @_inline
@@ -111,7 +143,7 @@ def _diverge(ib, st, why):
 @_inline
 def _output(cfg, ib, st, r, t, y_out):
     """Drive for reference row ``r[t]`` (R,) into ``y_out`` (M,)."""
-    M, R, T, L, Ls, H, ff, filt, fbl, n, nae, has_lim = cfg
+    M, R, T, L, Ls, H, ff, filt, fbl, n, _, has_lim = cfg
     if ib[I_DIV] != 0:
         for m in range(M):
             y_out[m] = 0.0
@@ -225,7 +257,7 @@ def _adapt(cfg, ib, st, e, t):
 
 @_inline
 def _adapt_live(cfg, ib, st, e, t):
-    M, R, T, L, Ls, H, ff, filt, fbl, n, nae, has_lim = cfg
+    M, R, T, L, _, _, ff, filt, fbl, n, nae, _ = cfg
     par, eprev = st[0], st[5]
     ms = 0.0
     for l in range(L):
@@ -329,8 +361,9 @@ def adapt(ib, fb, e):
 @_jit
 def update(ib, fb, e, r, y_out):
     """Fused closed-loop tick: adapt with the error of the last drive, then give the next drive."""
-    _adapt(_cfg(ib), ib, _unpack(ib, fb), e.reshape((1, e.shape[0])), 0)
-    _output(ib, st, r.reshape((1, r.shape[0])), 0, y_out)
+    cfg, st = _cfg(ib), _unpack(ib, fb)
+    _adapt(cfg, ib, st, e.reshape((1, e.shape[0])), 0)
+    _output(cfg, ib, st, r.reshape((1, r.shape[0])), 0, y_out)
 
 
 @_inline

@@ -30,8 +30,10 @@ class LMSParams(Params):
 
     def check(self) -> None:
         if self.mu * self.leakage >= 1.0:
-            raise ValueError(f"mu * leakage must be < 1 (else weights flip sign each step), got "
-                             f"mu={self.mu:g}, leakage={self.leakage:g}")
+            raise ValueError(
+                f"mu * leakage must be < 1 (else weights flip sign each step), got "
+                f"mu={self.mu:g}, leakage={self.leakage:g}"
+            )
 
 
 @register

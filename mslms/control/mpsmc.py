@@ -96,16 +96,31 @@ def design_mpsmc(model: ARXModel, alpha: float, horizon: int, lam: float) -> MPS
     HtH = H.T @ H
     scale = np.trace(HtH) / (N * M)
     if not scale > 0.0:
-        raise ValueError(f"horizon={N} does not reach the control path's response (H = 0): the path delay is "
-                         f"at least N samples; increase horizon")
+        raise ValueError(
+            f"horizon={N} does not reach the control path's response (H = 0): the path delay is "
+            f"at least N samples; increase horizon"
+        )
     lam_abs = lam * scale
     reg = HtH + lam_abs * np.eye(N * M)
     if np.linalg.cond(reg) > 1e12:
         raise ValueError(f"lam={lam:g} leaves HᵀH + λI singular for this model and horizon={N}; use lam > 0")
     gain = np.linalg.solve(reg, H.T)[:M]  # e₁ᵀ (HᵀH + λI)⁻¹ Hᵀ, first M rows
     Ld = Lmat @ np.kron(np.ones((N, 1)), Dhat)  # L (1_N ⊗ D̂): the held disturbance estimate
-    return MPSMCDesign(A=A, B=B, Ahat=Ahat, Bhat=Bhat, Dhat=Dhat, G=G, P=P, H=H, Lmat=Lmat, lam_abs=lam_abs,
-                       Kz=gain @ P, Kd=gain @ Ld, n_error_lags=nae)
+    return MPSMCDesign(
+        A=A,
+        B=B,
+        Ahat=Ahat,
+        Bhat=Bhat,
+        Dhat=Dhat,
+        G=G,
+        P=P,
+        H=H,
+        Lmat=Lmat,
+        lam_abs=lam_abs,
+        Kz=gain @ P,
+        Kd=gain @ Ld,
+        n_error_lags=nae,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -125,14 +140,17 @@ class _MPSMCBase(Controller):
         model = self.model
         if model is None:
             if self.path is None:
-                raise ValueError(f"controller {self.name!r} needs a control-path model: pass model=ARXModel(...) "
-                                 "or path=ControlPath(...)")
+                raise ValueError(
+                    f"controller {self.name!r} needs a control-path model: pass model=ARXModel(...) "
+                    "or path=ControlPath(...)"
+                )
             model = self.path.to_arx(p.na, p.nb)
         if not isinstance(model, ARXModel):
             raise ValueError(f"model must be an ARXModel, got {type(model).__name__}")
         if (model.n_err, model.n_act) != (self.n_err, self.n_act):
-            raise ValueError(f"model has shape (L={model.n_err}, M={model.n_act}), controller has "
-                             f"(L={self.n_err}, M={self.n_act})")
+            raise ValueError(
+                f"model has shape (L={model.n_err}, M={model.n_act}), controller has (L={self.n_err}, M={self.n_act})"
+            )
         self.model = model
         self.design = design_mpsmc(model, p.alpha, p.horizon, p.lam)
         self._n_error_lags = self.design.n_error_lags

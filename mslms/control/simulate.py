@@ -65,8 +65,13 @@ class SignalResult:
         return self.divergence is not None
 
 
-def run_signal(controller: Controller, reference, disturbance, path: ControlPath | PathSimulator | None = None,
-               record_every: int = 1) -> SignalResult:
+def run_signal(
+    controller: Controller,
+    reference,
+    disturbance,
+    path: ControlPath | PathSimulator | None = None,
+    record_every: int = 1,
+) -> SignalResult:
     """Run ``controller`` over a block.
 
     Parameters
@@ -98,8 +103,9 @@ def run_signal(controller: Controller, reference, disturbance, path: ControlPath
         path = ControlPath.identity(c.n_act)
     sim = path if isinstance(path, PathSimulator) else PathSimulator(path)
     if (sim.path.n_err, sim.path.n_act) != (c.n_err, c.n_act):
-        raise ValueError(f"path has shape (L={sim.path.n_err}, M={sim.path.n_act}), controller has "
-                         f"(L={c.n_err}, M={c.n_act})")
+        raise ValueError(
+            f"path has shape (L={sim.path.n_err}, M={sim.path.n_act}), controller has (L={c.n_err}, M={c.n_act})"
+        )
     n = r.shape[0]
     k0 = c.n_samples
     first = (-k0) % record_every
@@ -110,5 +116,6 @@ def run_signal(controller: Controller, reference, disturbance, path: ControlPath
     got = K.run_block(c._ib, c._fb, r, d, sim.path.fir, sim.history, y, e, w, record_every, k0)
     assert got == n_rec
     idx = k0 + first + record_every * np.arange(n_rec)
-    return SignalResult(y=y, e=e, weights=w.reshape(n_rec, c.n_act, c.n_refs, c.taps), weight_index=idx,
-                        divergence=c.divergence)
+    return SignalResult(
+        y=y, e=e, weights=w.reshape(n_rec, c.n_act, c.n_refs, c.taps), weight_index=idx, divergence=c.divergence
+    )

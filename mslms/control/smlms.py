@@ -73,8 +73,9 @@ def feedback_direction(path, n_act: int, n_err: int) -> np.ndarray:
     """Γ (M, L): maps the sensors' sliding variables to actuator feedback along the path's gain sign."""
     if path is None:
         if n_act != n_err:
-            raise ValueError(f"sliding-mode feedback without a path model needs n_act == n_err, got "
-                             f"n_act={n_act}, n_err={n_err}")
+            raise ValueError(
+                f"sliding-mode feedback without a path model needs n_act == n_err, got n_act={n_act}, n_err={n_err}"
+            )
         return np.eye(n_act)
     g0 = path.dominant_gain()
     scale = np.max(np.abs(g0))

@@ -56,7 +56,7 @@ def write_paper_figures(result, out_dir: Path) -> list[Path]:
         written.append(path)
     if result.robustness:
         fig, ax = plt.subplots(figsize=(8, 3.2))
-        labels = ["nominal"] + list(result.robustness)
+        labels = ["nominal", *result.robustness]
         cases = list(result.runs)
         width = 0.8 / len(labels)
         for i, lab in enumerate(labels):
