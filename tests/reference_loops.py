@@ -40,10 +40,24 @@ from __future__ import annotations
 
 import numpy as np
 
-FF_RULES = {"lms": "lms", "nlms": "nlms", "fxlms": "lms", "sm-lms1": "smlms1", "sm-lms2": "lms",
-            "mpsmc": None, "mpsm-lms": "lms"}
-FB_LAWS = {"lms": None, "nlms": None, "fxlms": None, "sm-lms1": None, "sm-lms2": "smc",
-           "mpsmc": "mpsmc", "mpsm-lms": "mpsmc"}
+FF_RULES = {
+    "lms": "lms",
+    "nlms": "nlms",
+    "fxlms": "lms",
+    "sm-lms1": "smlms1",
+    "sm-lms2": "lms",
+    "mpsmc": None,
+    "mpsm-lms": "lms",
+}
+FB_LAWS = {
+    "lms": None,
+    "nlms": None,
+    "fxlms": None,
+    "sm-lms1": None,
+    "sm-lms2": "smc",
+    "mpsmc": "mpsmc",
+    "mpsm-lms": "mpsmc",
+}
 
 
 def _fir_of(path) -> np.ndarray | None:
@@ -64,12 +78,31 @@ def dominant_tap(fir: np.ndarray) -> np.ndarray:
 class ReferenceController:
     """One controller of the library, written as a plain per-sample loop."""
 
-    def __init__(self, n_refs: int, n_act: int, n_err: int, *, ff: str | None = None, taps: int = 0,
-                 mu: float = 0.0, leakage: float = 0.0, alpha: float = 1.0, delta: float = 0.0,
-                 model_fir=None, fb: str | None = None, gain: float = 0.0, epsilon: float = 1.0,
-                 direction=None, mpsmc=None, limits=None, weight_limit: float = 1e8,
-                 drive_limit: float = 1e12, growth_db: float = 60.0, window: int = 1024,
-                 fast_coef: float = 1.0 / 64.0):
+    def __init__(
+        self,
+        n_refs: int,
+        n_act: int,
+        n_err: int,
+        *,
+        ff: str | None = None,
+        taps: int = 0,
+        mu: float = 0.0,
+        leakage: float = 0.0,
+        alpha: float = 1.0,
+        delta: float = 0.0,
+        model_fir=None,
+        fb: str | None = None,
+        gain: float = 0.0,
+        epsilon: float = 1.0,
+        direction=None,
+        mpsmc=None,
+        limits=None,
+        weight_limit: float = 1e8,
+        drive_limit: float = 1e12,
+        growth_db: float = 60.0,
+        window: int = 1024,
+        fast_coef: float = 1.0 / 64.0,
+    ):
         self.R, self.M, self.L = n_refs, n_act, n_err
         self.ff, self.fb = ff, fb
         self.T = taps if ff is not None else 0
@@ -249,8 +282,18 @@ class ReferenceController:
         return self.w.copy()
 
 
-def make_reference(name: str, n_refs: int = 1, n_act: int = 1, n_err: int = 1, *, path=None, design=None,
-                   limit=None, watchdog=None, **params) -> ReferenceController:
+def make_reference(
+    name: str,
+    n_refs: int = 1,
+    n_act: int = 1,
+    n_err: int = 1,
+    *,
+    path=None,
+    design=None,
+    limit=None,
+    watchdog=None,
+    **params,
+) -> ReferenceController:
     """Reference twin of ``mslms.control.make_controller(name, ...)``.
 
     ``design`` is the MPSMC design (an object or dict with A, B, Kz, Kd, n_error_lags); pass every
@@ -280,8 +323,13 @@ def make_reference(name: str, n_refs: int = 1, n_act: int = 1, n_err: int = 1, *
     if limit is not None:
         kw["limits"] = (-abs(limit), abs(limit)) if np.isscalar(limit) else tuple(limit)
     if watchdog is not None:
-        kw.update(weight_limit=watchdog.weight_limit, drive_limit=watchdog.drive_limit,
-                  growth_db=watchdog.growth_db, window=watchdog.window, fast_coef=watchdog.fast_coef)
+        kw.update(
+            weight_limit=watchdog.weight_limit,
+            drive_limit=watchdog.drive_limit,
+            growth_db=watchdog.growth_db,
+            window=watchdog.window,
+            fast_coef=watchdog.fast_coef,
+        )
     return ReferenceController(n_refs, n_act, n_err, ff=ff, fb=fb, **kw)
 
 

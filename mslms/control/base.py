@@ -367,8 +367,8 @@ def _coerce(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
 def _limits(limit) -> tuple[float, float] | None:
     if limit is None:
         return None
-    if np.isscalar(limit):
-        v = check_float("limit", limit, 0.0, low_open=True)
+    if np.ndim(limit) == 0:
+        v = check_float("limit", limit.item() if isinstance(limit, np.ndarray) else limit, 0.0, low_open=True)
         return (-v, v)
     lo_hi = check_array("limit", limit, shape=(2,))
     if not lo_hi[0] < lo_hi[1]:

@@ -70,7 +70,7 @@ def check_array(name: str, value: Any, ndim: int | None = None, shape: tuple | N
         raise ValueError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if shape is not None:
         if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
-            want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+            want = str(tuple("any" if s is None else s for s in shape)).replace("'", "")
             raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
