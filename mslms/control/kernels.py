@@ -142,17 +142,17 @@ def _diverge(ib, st, why):
 
 @_inline
 def _output(cfg, ib, st, r, t, y_out):
-    """Drive for reference row ``r[t]`` (R,) into ``y_out`` (M,)."""
+    """Drive for reference row ``r[t]`` (R,) into row ``y_out[t]`` (M,)."""
     M, R, T, L, Ls, H, ff, filt, fbl, n, _, has_lim = cfg
     if ib[I_DIV] != 0:
         for m in range(M):
-            y_out[m] = 0.0
+            y_out[t, m] = 0.0
         return
     for q in range(R):
         if not np.isfinite(r[t, q]):
             _diverge(ib, st, 6)
             for m in range(M):
-                y_out[m] = 0.0
+                y_out[t, m] = 0.0
             return
     par, w, rbuf, xf, sp = st[0], st[1], st[2], st[3], st[4]
     y, yff, yfb, sat = st[6], st[7], st[8], st[9]
@@ -233,7 +233,7 @@ def _output(cfg, ib, st, r, t, y_out):
         if not (abs(v) <= par[P_DRVLIM]):  # also NaN
             _diverge(ib, st, 5)
             for k in range(M):
-                y_out[k] = 0.0
+                y_out[t, k] = 0.0
             return
         y[m] = v
     if fbl == FB_MPSMC:
@@ -244,7 +244,7 @@ def _output(cfg, ib, st, r, t, y_out):
                 u = min(max(y[m] - yff[m], lo), hi)
             U[m] = u
     for m in range(M):
-        y_out[m] = y[m]
+        y_out[t, m] = y[m]
 
 
 @_inline
@@ -349,7 +349,7 @@ def _adapt_live(cfg, ib, st, e, t):
 @_jit
 def output(ib, fb, r, y_out):
     """Streaming: take reference sample ``r`` (R,) and write the drive (M,) into ``y_out``."""
-    _output(_cfg(ib), ib, _unpack(ib, fb), r.reshape((1, r.shape[0])), 0, y_out)
+    _output(_cfg(ib), ib, _unpack(ib, fb), r.reshape((1, r.shape[0])), 0, y_out.reshape((1, y_out.shape[0])))
 
 
 @_jit
@@ -363,7 +363,7 @@ def update(ib, fb, e, r, y_out):
     """Fused closed-loop tick: adapt with the error of the last drive, then give the next drive."""
     cfg, st = _cfg(ib), _unpack(ib, fb)
     _adapt(cfg, ib, st, e.reshape((1, e.shape[0])), 0)
-    _output(cfg, ib, st, r.reshape((1, r.shape[0])), 0, y_out)
+    _output(cfg, ib, st, r.reshape((1, r.shape[0])), 0, y_out.reshape((1, y_out.shape[0])))
 
 
 @_inline
@@ -372,7 +372,7 @@ def _path(fir, yh, y, d, e, t):
     for m in range(M):
         for i in range(n - 1, 0, -1):
             yh[m, i] = yh[m, i - 1]
-        yh[m, 0] = y[m]
+        yh[m, 0] = y[t, m]
     for l in range(L):
         acc = d[t, l]
         for m in range(M):
@@ -384,7 +384,7 @@ def _path(fir, yh, y, d, e, t):
 @_jit
 def path_step(fir, yh, y, d, e_out):
     """True-plant FIR at signal level: push drive ``y`` (M,) into history ``yh`` (M, n), e = d + h * y."""
-    _path(fir, yh, y, d.reshape((1, d.shape[0])), e_out.reshape((1, e_out.shape[0])), 0)
+    _path(fir, yh, y.reshape((1, y.shape[0])), d.reshape((1, d.shape[0])), e_out.reshape((1, e_out.shape[0])), 0)
 
 
 @_jit
@@ -399,8 +399,8 @@ def run_block(ib, fb, r, d, fir, yh, y_out, e_out, w_out, record_every, k0):
     wflat = _sec(ib, fb, S_W)
     nrec = 0
     for t in range(r.shape[0]):
-        _output(cfg, ib, st, r, t, y_out[t])
-        _path(fir, yh, y_out[t], d, e_out, t)
+        _output(cfg, ib, st, r, t, y_out)
+        _path(fir, yh, y_out, d, e_out, t)
         _adapt(cfg, ib, st, e_out, t)
         if (k0 + t) % record_every == 0:
             for i in range(wflat.shape[0]):
