@@ -11,6 +11,7 @@ import tomllib
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3  # only with --strict
 
 
 class UsageError(ValueError):
@@ -48,14 +49,66 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _scene(args, controller: str | None = None):
+    from .scene import load_scene
+
+    overrides = [parse_override(s) for s in args.set]
+    if controller is not None:
+        overrides.append(("controller.name", controller))
+    return load_scene(args.scene, overrides)
+
+
+def _finish(summary: dict, args) -> int:
+    if summary["diverged"] and getattr(args, "strict", False):
+        return EXIT_DIVERGED
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .atomic import write_json
+    from .evaluate import summarize, tone_table
+    from .sim import simulate
+
+    scene = _scene(args, args.controller)
+    result = simulate(scene, progress=not args.no_progress)
+    out = Path(args.out)
+    result.save(out)
+    summary = summarize(result)
+    write_json(out / "summary.json", summary)
+    figures = []
+    if not args.no_figures:
+        from .plots.run_figures import write_run_figures
+
+        figures = write_run_figures(result, summary, out)
+    print(tone_table(summary))
+    print(f"\nwrote {out / 'result.npz'}, {out / 'summary.json'} and {len(figures)} figure(s) in {out}")
+    return _finish(summary, args)
+
+
 def _cmd_list(args) -> int:
     from .control import CONTROLLERS
+    from .scene import REPO_ROOT
 
+    print("scenes:")
+    for p in sorted((REPO_ROOT / "scenes").glob("*.toml")):
+        print(f"  {p.relative_to(REPO_ROOT)}")
+    print("models:")
+    for p in sorted((REPO_ROOT / "models").glob("*.xml")):
+        print(f"  {p.relative_to(REPO_ROOT)}")
     print("controllers:")
     for name, cls in CONTROLLERS.items():
         params = ", ".join(f"{s['name']}={s['default']}" for s in cls.Params.specs())
         print(f"  {name:<9} {cls.summary}\n  {'':<9} [{params}]")
     return 0
+
+
+def _common(p, default_out: str) -> None:
+    p.add_argument("--out", default=default_out, help=f"output folder (default: {default_out})")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scene value, e.g. --set controller.mu=0.01 (repeatable)")
+    p.add_argument("--strict", action="store_true", help="exit with code 3 when a controller diverged")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,7 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     pp.set_defaults(func=_cmd_paper)
-    pl = sub.add_parser("list", help="list the registered controllers and their parameters")
+    pr = sub.add_parser("run", help="run a scene: control off, then on; per-tone attenuation")
+    pr.add_argument("scene", help="scene file (TOML), e.g. scenes/gearbox_mesh.toml")
+    pr.add_argument("--controller", help="override the scene's controller (off, lms, fxlms, ...)")
+    _common(pr, "results/run")
+    pr.set_defaults(func=_cmd_run)
+    pl = sub.add_parser("list", help="list scenes, models and controllers (with their parameters)")
     pl.set_defaults(func=_cmd_list)
     return p
 

@@ -82,7 +82,7 @@ class Watchdog:
     """
 
     weight_limit: float = 1e8
-    growth_db: float = 60.0
+    growth_db: float = 20.0
     window: int = 1024
     fast_coef: float = 1.0 / 64.0
     drive_limit: float = 1e12

@@ -1,0 +1,102 @@
+"""Metrics of a run: per-tone and broadband attenuation, convergence, effort (``summary.json``).
+
+Windows: the control-off baseline is the second half of the off window; the controlled level is the same
+number of samples at the end of the on window (steady state).  Lines are evaluated at the mean shaft speed
+of each window (order tracking: a line is a shaft order), and with the shaft rate as the common
+fundamental, so a mesh tone and its sidebands one shaft order apart do not leak into each other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
+from .metrics.tones import ratio_db
+from .results import SimResult
+
+
+def steady_windows(r: SimResult) -> tuple[slice, slice]:
+    """(off, on) sample ranges of equal length used for attenuation."""
+    n_on = r.n_samples - r.n_off
+    w = min(r.n_off // 2, n_on // 2)
+    return slice(r.n_off - w, r.n_off), slice(r.n_samples - w, r.n_samples)
+
+
+def line_orders(r: SimResult) -> list[tuple[str, float]]:
+    """(label, shaft order) of every excitation line under the control-rate Nyquist frequency."""
+    nominal = float(r.scene["excitation"]["shaft_hz"])
+    out = []
+    for label, f in r.lines:
+        order = f / nominal
+        if 0 < order * float(np.max(r.shaft_hz)) < 0.5 * r.control_hz:
+            out.append((label, order))
+    return out
+
+
+def summarize(r: SimResult) -> dict:
+    """The ``summary.json`` of a run (see the README for the keys)."""
+    off, on = steady_windows(r)
+    f_off, f_on = float(np.mean(r.shaft_hz[off])), float(np.mean(r.shaft_hz[on]))
+    orders = line_orders(r)
+    tones = []
+    if orders:
+        o = np.array([x[1] for x in orders])
+        a_off = tone_amplitudes(r.error[off], o * f_off, r.control_hz, fundamental_hz=f_off)
+        a_on = tone_amplitudes(r.error[on], o * f_on, r.control_hz, fundamental_hz=f_on)
+        att_off_on = ratio_db(a_off, a_on, 1e-12)
+        for i, (label, order) in enumerate(orders):
+            tones.append({"label": label, "order": round(order, 6), "freq_hz": round(order * f_on, 4),
+                          "attenuation_db": {s: _num(att_off_on[i, j]) for j, s in enumerate(r.error_names)}})
+    bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
+    t_conv = None
+    if not r.diverged and r.n_samples - r.n_off > 0:
+        e_on = r.error[r.n_off :]
+        dur = e_on.shape[0] / r.control_hz
+        t_conv = convergence_time_s(e_on, r.control_hz, 0.0, tol_db=1.0, smooth_s=min(0.05, dur / 10),
+                                    final_window_s=min(0.5, dur / 4))
+    eff = effort(r.drive[r.n_off :], r.drive_limits) if r.n_samples > r.n_off else None
+    sim_s = r.n_samples / r.control_hz
+    return {
+        "scene": r.scene["scene"]["name"],
+        "controller": r.controller,
+        "diverged": r.diverged,
+        "divergence": None if not r.diverged else {"time_s": round(r.divergence_index / r.control_hz, 6),
+                                                   "reason": r.divergence_reason},
+        "tones": tones,
+        "broadband_attenuation_db": {s: _num(v) for s, v in zip(r.error_names, bb, strict=True)},
+        "convergence_time_s": None if t_conv is None else round(float(t_conv), 4),
+        "effort": None if eff is None else {"rms_v": _num(eff["rms_v"]), "peak_v": _num(eff["peak_v"]),
+                                             "saturated_fraction": _num(eff["saturated_fraction"])},
+        "identification_fit_db": r.identification_fit_db,
+        "sim": {"physics_hz": r.physics_hz, "control_hz": r.control_hz, "duration_s": round(sim_s, 6),
+                "wall_s": round(r.wall_s, 3), "realtime_factor": round(sim_s / r.loop_wall_s, 3)},
+    }
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return round(x, 4) if np.isfinite(x) else None
+
+
+def tone_table(summary: dict) -> str:
+    """Per-tone attenuation table (dB, positive = reduced) for stdout."""
+    sensors = list(summary["broadband_attenuation_db"])
+    head = f"{'line':<12}{'f, Hz':>9}" + "".join(f"{s:>13}" for s in sensors)
+    lines = [f"{summary['scene']}: controller {summary['controller']}"
+             + ("  ** DIVERGED: " + summary["divergence"]["reason"] + f" at t = {summary['divergence']['time_s']} s"
+                if summary["diverged"] else ""), head]
+    for t in summary["tones"]:
+        cells = "".join(f"{_fmt(t['attenuation_db'][s]):>13}" for s in sensors)
+        lines.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
+    cells = "".join(f"{_fmt(summary['broadband_attenuation_db'][s]):>13}" for s in sensors)
+    lines.append(f"{'broadband':<12}{'':>9}{cells}")
+    eff = summary["effort"]
+    if eff:
+        lines.append(f"effort: rms {eff['rms_v']} V, peak {eff['peak_v']} V, saturated {eff['saturated_fraction']}")
+    lines.append(f"convergence time: {summary['convergence_time_s']} s;  "
+                 f"real-time factor {summary['sim']['realtime_factor']}")
+    return "\n".join(lines)
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None else f"{v:.1f}"

@@ -1,0 +1,115 @@
+"""Identification of the control path in the simulated loop, and the MuJoCo linearisation.
+
+The probe is a seeded white-noise drive given through the very loop the controller uses (delay, zero-order
+hold, amplifier, structure, anti-alias filter, sensor noise), so the identified path is the one a
+controller sees.  Pairing follows the controller's convention: the drive computed at tick j and the error
+sampled at tick j + 1 form sample j (``ControlPath``: tap 0 is the same-sample response).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import ARXModel, ControlPath
+from .loop import ClosedLoop
+
+
+@dataclass(frozen=True)
+class PathIdentification:
+    """An identified control path (L sensors x M actuators) at the control rate.
+
+    Attributes
+    ----------
+    path : ControlPath
+        FIR model (L, M, taps), least squares.
+    arx : ARXModel
+        ARX model (na, nb) for MPSMC, least squares.
+    fir_fit_db, arx_fit_db : ndarray, shape (L,)
+        Normalised simulation error on the held-out part of the record, 10 log10(|e - ê|² / |e|²), dB.
+    drive, error : ndarray, shapes (n, M), (n, L)
+        The paired records (drive at j, error at j + 1).
+    n_fit : int
+        Samples used for fitting (the rest is held out).
+    control_hz : float
+    """
+
+    path: ControlPath
+    arx: ARXModel
+    fir_fit_db: np.ndarray
+    arx_fit_db: np.ndarray
+    drive: np.ndarray
+    error: np.ndarray
+    n_fit: int
+    control_hz: float
+
+    def diagonal(self, i: int) -> PathIdentification:
+        """The SISO path actuator i -> sensor i (decentralised control)."""
+        fir = self.path.fir[i : i + 1, i : i + 1]
+        arx = ARXModel.fit(self.drive[: self.n_fit, i], self.error[: self.n_fit, i], self.arx.a.shape[0],
+                           self.arx.b.shape[0])
+        return PathIdentification(path=ControlPath(fir=fir), arx=arx, fir_fit_db=self.fir_fit_db[i : i + 1],
+                                  arx_fit_db=self.arx_fit_db[i : i + 1], drive=self.drive[:, i : i + 1],
+                                  error=self.error[:, i : i + 1], n_fit=self.n_fit, control_hz=self.control_hz)
+
+
+def fit_fir(u: np.ndarray, e: np.ndarray, taps: int) -> np.ndarray:
+    """Least-squares multichannel FIR: e_l(j) = sum_m sum_i h[l, m, i] u_m(j - i).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n, M)
+    e : ndarray, shape (n, L)
+    taps : int
+
+    Returns
+    -------
+    ndarray, shape (L, M, taps)
+    """
+    n, M = u.shape
+    if n < 2 * taps * M:
+        raise ValueError(f"identification record of {n} samples is too short for {taps} taps x {M} actuators")
+    cols = [np.concatenate([np.zeros(i), u[: n - i, m]]) for m in range(M) for i in range(taps)]
+    phi = np.stack(cols, axis=1)[taps:]  # drop the start-up rows with missing history
+    theta, *_ = np.linalg.lstsq(phi, e[taps:], rcond=None)  # (M*taps, L)
+    return np.ascontiguousarray(theta.T.reshape(e.shape[1], M, taps))
+
+
+def _fir_predict(h: np.ndarray, u: np.ndarray) -> np.ndarray:
+    L, M, _ = h.shape
+    out = np.zeros((u.shape[0], L))
+    for l in range(L):
+        for m in range(M):
+            out[:, l] += np.convolve(u[:, m], h[l, m])[: u.shape[0]]
+    return out
+
+
+def _fit_db(e: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    return 10.0 * np.log10(np.sum((e - pred) ** 2, axis=0) / np.maximum(np.sum(e**2, axis=0), 1e-300))
+
+
+def identify_control_path(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, taps: int, na: int, nb: int,
+                          holdout: float, seed: int) -> PathIdentification:
+    """Probe every actuator at once with independent white noise from the plant's current state.
+
+    The plant state is restored afterwards, so identification does not disturb the run that follows.
+    """
+    plant = loop.plant
+    state = plant.get_state()
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
+    probe = rng.standard_normal((n_ticks + 1, plant.n_act)) * probe_rms_v
+    if plant.drive_limits is not None:
+        probe = np.clip(probe, *plant.drive_limits)
+    loop.reset()
+    rec = loop.run(n_ticks + 1, probe=probe)
+    plant.set_state(state)
+    loop.reset()
+    u, e = rec.computed[:-1], rec.error[1:]  # drive at tick j, error sampled at tick j + 1
+    n_fit = int(round(u.shape[0] * (1.0 - holdout)))
+    h = fit_fir(u[:n_fit], e[:n_fit], taps)
+    arx = ARXModel.fit(u[:n_fit], e[:n_fit], na, nb)
+    fir_db = _fit_db(e[n_fit:], _fir_predict(h, u)[n_fit:])
+    arx_db = _fit_db(e[n_fit:], arx.simulate(u)[n_fit:])
+    return PathIdentification(path=ControlPath(fir=h), arx=arx, fir_fit_db=fir_db, arx_fit_db=arx_db, drive=u,
+                              error=e, n_fit=n_fit, control_hz=loop.control_hz)

@@ -1,0 +1,148 @@
+"""The one closed loop where plant and controller meet.
+
+Timing (one control tick = ``divider`` physics steps):
+
+1. the drive computed ``delay`` ticks ago is applied (zero-order hold for the whole tick);
+2. the physics steps run, each with its own excitation sample (the mesh force is a physics-rate input);
+3. the error sensors are sampled (dynamic part, optional first-order anti-alias filter run at the physics
+   rate, additive seeded noise);
+4. the controller adapts with that error and gives the next drive (``Controller.update``).
+
+With ``delay = 1`` (one sample of computation delay, the default) the drive computed from the sample at
+t_k reaches the actuators at t_{k+1}.  Everything is seeded: the same inputs give the same bits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .plant import MujocoPlant
+
+
+@dataclass
+class LoopRecord:
+    """Control-rate records of one loop segment (monitor channels every ``record_divider`` ticks)."""
+
+    error: np.ndarray  # (n, L) sampled error, as the controller saw it
+    drive: np.ndarray  # (n, M) drive applied during each tick, V
+    computed: np.ndarray  # (n, M) drive computed at the end of each tick (before the delay), V
+    monitor: np.ndarray  # (n // record_divider, P)
+
+
+class ClosedLoop:
+    """Drive a :class:`MujocoPlant` tick by tick with a controller, a probe signal or nothing.
+
+    Parameters
+    ----------
+    plant : MujocoPlant
+        Settled before use.
+    divider : int
+        Physics steps per control tick.
+    delay : int
+        Control ticks between computing a drive and applying it.
+    noise_rms : float
+        Sensor noise added to each sampled error, rms in sensor units.
+    antialias_hz : float
+        First-order low-pass on the error sensors at the physics rate; 0 = off.
+    seed : int
+        Seeds the sensor noise.
+    """
+
+    def __init__(self, plant: MujocoPlant, divider: int, delay: int = 1, noise_rms: float = 0.0,
+                 antialias_hz: float = 0.0, seed: int = 0):
+        self.plant = plant
+        self.divider = int(divider)
+        self.delay = int(delay)
+        self.noise_rms = float(noise_rms)
+        self.antialias_hz = float(antialias_hz)
+        self._aa = 1.0 - np.exp(-2.0 * np.pi * antialias_hz * plant.dt) if antialias_hz > 0 else 0.0
+        self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+        self.reset()
+
+    @property
+    def control_hz(self) -> float:
+        return 1.0 / (self.plant.dt * self.divider)
+
+    def reset(self) -> None:
+        """Empty the delay line and the filter (the plant state is the caller's)."""
+        self._ring = np.zeros((self.delay + 1, self.plant.n_act))
+        self._w = 0
+        self._filtered = np.zeros(self.plant.n_err)
+
+    def run(self, n: int, excitation=None, reference=None, controller=None, probe=None,
+            record_divider: int = 1, on_block=None) -> LoopRecord:
+        """Run ``n`` control ticks.
+
+        Parameters
+        ----------
+        n : int
+        excitation : ndarray, shape (n * divider, n_channels), optional
+            Excitation actuator values at each physics step (None: zero).
+        reference : ndarray, shape (n, R), optional
+            Reference sample at each tick (needed with a controller).
+        controller : optional
+            Anything with ``update(e, r, out)`` (a :class:`~mslms.control.Controller`).
+        probe : ndarray, shape (n, M), optional
+            A drive sequence to apply instead of a controller (identification).
+        record_divider : int
+            Keep the monitor channels every ``record_divider`` ticks.
+        on_block : callable, optional
+            Called with the number of ticks done every 1024 ticks (progress).
+        """
+        p = self.plant
+        m, d = p.model, p.data
+        step = mujoco.mj_step
+        ctrl, sd = d.ctrl, d.sensordata
+        act, exc, err, mon = p._act, p._exc, p._err, p._mon
+        rest = p._err_rest
+        div, delay = self.divider, self.delay
+        L, M = p.n_err, p.n_act
+        E = np.empty((n, L))
+        Y = np.empty((n, M))
+        C = np.empty((n, M))
+        P = np.empty((n // record_divider, len(p.monitor_names)))
+        noise = self._rng.standard_normal((n, L)) * self.noise_rms if self.noise_rms > 0 else None
+        ring, nring = self._ring, delay + 1
+        y = np.zeros(M)
+        aa, filt = self._aa, self._filtered
+        j = 0
+        for k in range(n):
+            ring_out = ring[(self._w + 1) % nring]  # computed `delay` ticks before the last one
+            ctrl[act] = ring_out
+            Y[k] = ring_out
+            if excitation is not None:
+                for _ in range(div):
+                    ctrl[exc] = excitation[j]
+                    step(m, d)
+                    j += 1
+                    if aa:
+                        filt += aa * (sd[err] - rest - filt)
+            elif aa:
+                for _ in range(div):
+                    step(m, d)
+                    filt += aa * (sd[err] - rest - filt)
+            else:
+                step(m, d, nstep=div)
+            e = filt.copy() if aa else sd[err] - rest
+            if noise is not None:
+                e += noise[k]
+            E[k] = e
+            if controller is not None:
+                controller.update(e, reference[k], out=y)
+            elif probe is not None:
+                y = probe[k]
+            self._w = (self._w + 1) % nring
+            ring[self._w] = y
+            C[k] = y
+            if k % record_divider == 0 and k // record_divider < P.shape[0]:
+                P[k // record_divider] = sd[mon]
+            if on_block is not None and k % 1024 == 1023:
+                on_block(1024)
+        if p._mon_rest.size:
+            P -= p._mon_rest
+        if on_block is not None:
+            on_block(n % 1024)
+        return LoopRecord(error=E, drive=Y, computed=C, monitor=P)

@@ -1,0 +1,35 @@
+"""Evaluation metrics (DESIGN section 6), usable on simulated and measured records alike.
+
+* :mod:`.tones`: per-line amplitudes by a single-bin DFT over whole periods, and their attenuation.
+* :mod:`.broadband`: band RMS from the record's FFT (Parseval), and its attenuation.
+* :mod:`.frf`: the H1 frequency-response estimator with coherence; closed-form SDOF transmissibility.
+* :mod:`.convergence`: running RMS and the time to settle within a tolerance of the final level.
+* :mod:`.effort`: RMS and peak drive, fraction of samples at a drive limit.
+
+Records are arrays (n,) or (n, channels), time along axis 0; (n,) is one channel, so results keep a
+channel axis.  Attenuations are in dB, positive when control lowers the level.  Every bad input raises
+ValueError naming the parameter and the value.  This package imports numpy and scipy only (plus the shared
+checks of :mod:`mslms.control.validation`), never mujoco, matplotlib or viser.
+"""
+
+from .broadband import band_rms, broadband_attenuation_db
+from .convergence import convergence_time_s, running_rms
+from .effort import effort
+from .frf import FRF, frf_magnitude_db, h1_frf, sdof_force_transmissibility
+from .tones import tone_amplitudes, tone_attenuation_db, tone_phasors, tone_window
+
+__all__ = [
+    "FRF",
+    "band_rms",
+    "broadband_attenuation_db",
+    "convergence_time_s",
+    "effort",
+    "frf_magnitude_db",
+    "h1_frf",
+    "running_rms",
+    "sdof_force_transmissibility",
+    "tone_amplitudes",
+    "tone_attenuation_db",
+    "tone_phasors",
+    "tone_window",
+]

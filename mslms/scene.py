@@ -1,0 +1,364 @@
+"""Scene files: TOML -> validated, frozen dataclasses.
+
+A scene says which model to load, how to excite it, how the loop samples and delays, which controller
+runs, and for how long.  Loading is strict: an unknown section or key, a wrong type or an out-of-range value
+is a :class:`SceneError` naming the file, the key, the value and what is valid.  Command-line overrides
+(``section.key=value``) are applied to the raw mapping and go through the same validation.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+import types
+import typing
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+class SceneError(ValueError):
+    """An invalid scene file or override; the message names the file, key, value and what is valid."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimSection:
+    """Timing of a run (s) and the loop rates."""
+
+    control_divider: int = 2  # control rate = physics rate / control_divider (integer: the ADC/DAC clock)
+    settle_s: float = 0.2  # gravity and preload settle, no excitation, nothing recorded
+    off_s: float = 0.5  # excitation on, control off: the baseline window
+    on_s: float = 1.5  # control on
+    seed: int = 0
+    record_divider: int = 1  # monitor channels kept every record_divider control samples (errors/drives: all)
+
+    def check(self, err):
+        if self.control_divider < 1:
+            err("control_divider", self.control_divider, "an integer >= 1")
+        if self.record_divider < 1:
+            err("record_divider", self.record_divider, "an integer >= 1")
+        for k in ("settle_s", "off_s", "on_s"):
+            if getattr(self, k) < 0:
+                err(k, getattr(self, k), ">= 0")
+        if self.off_s <= 0:
+            err("off_s", self.off_s, "> 0 (the control-off baseline is needed for attenuation)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantSection:
+    """The MuJoCo model and its named inputs and outputs."""
+
+    model: str = "models/gearbox_struts.xml"  # relative to the repository root or to the scene file
+    mass_scale: float = 1.0  # every body mass and inertia times this (plant mismatch studies)
+    stiffness_scale: float = 1.0  # every tendon and joint stiffness times this
+    actuators: list[str] = field(default_factory=lambda: [f"piezo{i}" for i in range(4)])
+    error_sensors: list[str] = field(default_factory=lambda: [f"foot{i}_acc:z" for i in range(4)])
+    monitor_sensors: list[str] = field(
+        default_factory=lambda: [f"top{i}_acc:z" for i in range(4)] + [f"foot{i}_force:z" for i in range(4)]
+    )
+    excitation_channels: list[str] = field(default_factory=lambda: ["mesh_fx", "mesh_fy", "mesh_fz", "mesh_mz"])
+    # gain of each channel per newton of mesh force: a bevel-mesh line of action (unit vector) and the
+    # torque ripple about the output shaft (N m per N, the pitch radius)
+    excitation_gains: list[float] = field(default_factory=lambda: [0.34, 0.2, 0.92, 0.12])
+
+    def check(self, err):
+        if not self.mass_scale > 0:
+            err("mass_scale", self.mass_scale, "> 0")
+        if not self.stiffness_scale > 0:
+            err("stiffness_scale", self.stiffness_scale, "> 0")
+        if not self.actuators:
+            err("actuators", self.actuators, "a non-empty list of actuator names")
+        if not self.error_sensors:
+            err("error_sensors", self.error_sensors, "a non-empty list of sensor names")
+        if len(self.excitation_gains) != len(self.excitation_channels):
+            err("excitation_gains", self.excitation_gains,
+                f"one gain per excitation channel ({len(self.excitation_channels)})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExcitationSection:
+    """Gear-mesh excitation (see :mod:`mslms.signals.gearmesh`)."""
+
+    teeth: int = 31
+    speed: str = "constant"  # constant | ramp | drift
+    shaft_hz: float = 30.0
+    end_shaft_hz: float = 0.0  # ramp end speed (ramp only)
+    ramp_start_s: float = 0.0  # from the start of the excited part of the run
+    ramp_duration_s: float = 1.0
+    drift_rel_rms: float = 0.0
+    drift_time_s: float = 0.5
+    harmonic_amplitudes_n: list[float] = field(default_factory=lambda: [2000.0, 800.0, 300.0])
+    am_depth: list[float] = field(default_factory=lambda: [0.2])
+    fm_index_rad: list[float] = field(default_factory=lambda: [0.1])
+    noise_rms_n: float = 0.0
+    impact_n: float = 0.0
+    impact_width_s: float = 2e-4
+
+    def check(self, err):
+        if self.speed not in ("constant", "ramp", "drift"):
+            err("speed", self.speed, "one of constant, ramp, drift")
+        if self.speed == "ramp" and not self.end_shaft_hz > 0:
+            err("end_shaft_hz", self.end_shaft_hz, "> 0 for a ramp")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensingSection:
+    """Error-sensor chain: noise, anti-alias filter, computation delay."""
+
+    noise_rms: float = 0.0  # sensor noise, rms in sensor units (m/s^2 for accelerometers)
+    antialias_hz: float = 0.0  # first-order anti-alias low-pass at the physics rate; 0 = none
+    delay_samples: int = 1  # control samples between reading the sensors and applying the drive
+
+    def check(self, err):
+        if self.noise_rms < 0:
+            err("noise_rms", self.noise_rms, ">= 0")
+        if self.antialias_hz < 0:
+            err("antialias_hz", self.antialias_hz, ">= 0 (0 = off)")
+        if self.delay_samples < 0:
+            err("delay_samples", self.delay_samples, "an integer >= 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceSection:
+    """Tachometer references: sine (and cosine) locked to the shaft at mesh harmonics and shaft orders."""
+
+    harmonics: list[int] = field(default_factory=lambda: [1, 2, 3])
+    shaft_orders: list[float] = field(default_factory=list)
+    quadrature: bool = True
+
+    def check(self, err):
+        if not self.harmonics and not self.shaft_orders:
+            err("harmonics", self.harmonics, "at least one mesh harmonic or shaft order")
+        if any(h < 1 for h in self.harmonics):
+            err("harmonics", self.harmonics, "integers >= 1")
+        if any(not o > 0 for o in self.shaft_orders):
+            err("shaft_orders", self.shaft_orders, "orders > 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerSection:
+    """Which controller runs and its parameters (any other key is a parameter of that controller)."""
+
+    name: str = "fxlms"
+    structure: str = "multichannel"  # multichannel (M x L) | decentralized (one SISO controller per strut)
+    limit_v: float = 0.0  # drive limit, V; 0 = the actuators' ctrlrange
+    params: dict = field(default_factory=dict)
+
+    def check(self, err):
+        if self.structure not in ("multichannel", "decentralized"):
+            err("structure", self.structure, "multichannel or decentralized")
+        if self.limit_v < 0:
+            err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class IdentificationSection:
+    """White-noise identification of the control path (actuators -> error sensors)."""
+
+    probe_rms_v: float = 5.0
+    duration_s: float = 1.0
+    fir_taps: int = 64
+    arx_na: int = 6
+    arx_nb: int = 6
+    holdout: float = 0.3  # fraction of the record kept for the fit score
+
+    def check(self, err):
+        if not self.probe_rms_v > 0:
+            err("probe_rms_v", self.probe_rms_v, "> 0")
+        if not self.duration_s > 0:
+            err("duration_s", self.duration_s, "> 0")
+        if self.fir_taps < 1:
+            err("fir_taps", self.fir_taps, "an integer >= 1")
+        if not 0 < self.holdout < 1:
+            err("holdout", self.holdout, "in (0, 1)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TransmissibilitySection:
+    """Broadband transmissibility measurement (H1 estimate)."""
+
+    noise_rms_n: float = 500.0  # broadband mesh force for the measurement, N rms
+    duration_s: float = 2.0
+    nperseg: int = 2048
+    fmax_hz: float = 3000.0
+
+    def check(self, err):
+        if not self.noise_rms_n > 0:
+            err("noise_rms_n", self.noise_rms_n, "> 0")
+        if not self.duration_s > 0:
+            err("duration_s", self.duration_s, "> 0")
+        if self.nperseg < 16:
+            err("nperseg", self.nperseg, "an integer >= 16")
+
+
+SECTIONS: dict[str, type] = {
+    "sim": SimSection, "plant": PlantSection, "excitation": ExcitationSection, "sensing": SensingSection,
+    "reference": ReferenceSection, "controller": ControllerSection, "identification": IdentificationSection,
+    "transmissibility": TransmissibilitySection,
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    name: str
+    description: str
+    path: str  # the file it came from ("" when built in code)
+    sim: SimSection
+    plant: PlantSection
+    excitation: ExcitationSection
+    sensing: SensingSection
+    reference: ReferenceSection
+    controller: ControllerSection
+    identification: IdentificationSection
+    transmissibility: TransmissibilitySection
+
+    def model_path(self) -> Path:
+        """The model file: relative to the scene file's folder first, then to the repository root."""
+        p = Path(self.plant.model)
+        if p.is_absolute():
+            return p
+        if self.path:
+            cand = Path(self.path).parent / p
+            if cand.exists():
+                return cand
+        return REPO_ROOT / p
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scene (every default filled in), JSON-ready."""
+        out: dict[str, Any] = {"scene": {"name": self.name, "description": self.description, "path": self.path}}
+        for s in SECTIONS:
+            d = asdict(getattr(self, s))
+            if s == "controller":
+                d = {k: v for k, v in d.items() if k != "params"} | d["params"]
+            out[s] = d
+        return out
+
+    def with_controller(self, name: str) -> Scene:
+        """The same scene with another controller; parameters not valid for it are dropped."""
+        from .control import get_controller
+
+        valid = {f.name for f in fields(get_controller(name).Params)} if name != "off" else set()
+        params = {k: v for k, v in self.controller.params.items() if k in valid}
+        ctrl = ControllerSection(name=name, structure=self.controller.structure, limit_v=self.controller.limit_v,
+                                 params=params)
+        return Scene(**{**{f.name: getattr(self, f.name) for f in fields(self)}, "controller": ctrl})
+
+
+def load_scene(path: str | Path, overrides: list[tuple[str, Any]] | None = None) -> Scene:
+    """Read and validate a scene file; ``overrides`` are (``section.key``, value) pairs."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such scene file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: not valid TOML: {exc}") from None
+    return scene_from_mapping(data, str(path), overrides)
+
+
+def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple[str, Any]] | None = None) -> Scene:
+    data = copy.deepcopy(data)
+    for key, value in overrides or []:
+        section, _, name = key.partition(".")
+        if not name or section not in (*SECTIONS, "scene"):
+            raise SceneError(f"{where}: override {key!r} must be section.key with section one of "
+                             f"{', '.join(('scene', *SECTIONS))}")
+        data.setdefault(section, {})[name] = value
+    unknown = sorted(set(data) - {"scene", *SECTIONS})
+    if unknown:
+        raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {', '.join(('scene', *SECTIONS))}")
+    head = data.get("scene", {})
+    bad = sorted(set(head) - {"name", "description"})
+    if bad:
+        raise SceneError(f"{where}: unknown key scene.{bad[0]}; valid: name, description")
+    sections = {}
+    for name, cls in SECTIONS.items():
+        sections[name] = _section(cls, name, data.get(name, {}), where)
+    _check_controller(sections["controller"], where)
+    return Scene(name=str(head.get("name", Path(where).stem)), description=str(head.get("description", "")),
+                 path=where if where != "<scene>" else "", **sections)
+
+
+def _section(cls, name: str, raw: dict, where: str):
+    if not isinstance(raw, dict):
+        raise SceneError(f"{where}: [{name}] must be a table, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in fields(cls) if f.name != "params"]
+    kwargs: dict[str, Any] = {}
+    extra: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key not in names:
+            if cls is ControllerSection:
+                extra[key] = value  # checked against the controller's own parameters
+                continue
+            raise SceneError(f"{where}: unknown key {name}.{key}; valid: {', '.join(names)}")
+        kwargs[key] = _coerce(hints[key], value, f"{where}: {name}.{key}")
+    if cls is ControllerSection:
+        kwargs["params"] = extra
+    obj = cls(**kwargs)
+
+    def err(key, value, valid):
+        raise SceneError(f"{where}: {name}.{key} = {value!r} is invalid; must be {valid}")
+
+    obj.check(err)
+    return obj
+
+
+def _coerce(tp, value, label: str):
+    """Check ``value`` against the field type ``tp`` (int accepted for float; no other conversions)."""
+    origin = typing.get_origin(tp)
+    if origin in (list, tuple):
+        (inner,) = typing.get_args(tp)[:1]
+        if not isinstance(value, list):
+            raise SceneError(f"{label} = {value!r} must be a list of {inner.__name__}")
+        return [_coerce(inner, v, label) for v in value]
+    if origin in (typing.Union, types.UnionType):
+        raise TypeError("union types are not used in scenes")
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise SceneError(f"{label} = {value!r} must be a finite number")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SceneError(f"{label} = {value!r} must be an integer")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{label} = {value!r} must be true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{label} = {value!r} must be a string")
+        return value
+    raise TypeError(f"unsupported scene field type {tp}")
+
+
+def _check_controller(c: ControllerSection, where: str) -> None:
+    from .control import CONTROLLERS
+
+    if c.name == "off":
+        if c.params:
+            raise SceneError(f"{where}: controller 'off' takes no parameters, got {sorted(c.params)}")
+        return
+    if c.name not in CONTROLLERS:
+        raise SceneError(f"{where}: controller.name = {c.name!r} is invalid; must be one of off, "
+                         f"{', '.join(CONTROLLERS)}")
+    cls = CONTROLLERS[c.name]
+    valid = [f.name for f in fields(cls.Params)]
+    for k in c.params:
+        if k not in valid:
+            raise SceneError(f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
+                             f"{', '.join(['name', 'structure', 'limit_v', *valid])}")
+    try:
+        cls.Params(**c.params)
+    except (ValueError, TypeError) as exc:
+        raise SceneError(f"{where}: controller.{exc}") from None
+
+
+def default_for(cls, name: str):
+    f = next(f for f in fields(cls) if f.name == name)
+    return f.default_factory() if f.default is MISSING else f.default

@@ -1,0 +1,198 @@
+"""A scene run end to end: settle, identify, control-off baseline, control on.
+
+This is the one place where the plant, the excitation, the references and the controller are put
+together (through :class:`mslms.loop.ClosedLoop`); everything it records goes into a
+:class:`mslms.results.SimResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import CONTROLLERS, Controller, make_controller
+from .identify import PathIdentification, identify_control_path
+from .loop import ClosedLoop
+from .plant import MujocoPlant
+from .results import SimResult
+from .scene import Scene
+from .signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
+
+_WEIGHT_RECORDS_PER_S = 200  # weight snapshots per simulated second (weights are small but many)
+
+
+def build_plant(scene: Scene) -> MujocoPlant:
+    p = scene.plant
+    return MujocoPlant(scene.model_path(), p.actuators, p.error_sensors, p.monitor_sensors, p.excitation_channels,
+                       p.excitation_gains, mass_scale=p.mass_scale, stiffness_scale=p.stiffness_scale)
+
+
+def build_excitation(scene: Scene, fs_hz: float, seed: int) -> GearMeshGenerator:
+    x = scene.excitation
+    speed = SpeedProfile(kind=x.speed, shaft_hz=x.shaft_hz, end_shaft_hz=x.end_shaft_hz if x.speed == "ramp" else None,
+                         ramp_start_s=x.ramp_start_s, ramp_duration_s=x.ramp_duration_s,
+                         drift_rel_rms=x.drift_rel_rms, drift_time_s=x.drift_time_s, seed=seed)
+    spec = GearMeshSpec(teeth=x.teeth, harmonic_amplitudes_n=tuple(x.harmonic_amplitudes_n),
+                        am_depth=tuple(x.am_depth), fm_index_rad=tuple(x.fm_index_rad), noise_rms_n=x.noise_rms_n,
+                        impact_n=x.impact_n, impact_width_s=x.impact_width_s, seed=seed)
+    return GearMeshGenerator(spec, speed, fs_hz)
+
+
+def build_tachometer(scene: Scene) -> Tachometer:
+    r = scene.reference
+    orders = mesh_orders(scene.excitation.teeth, tuple(r.harmonics)) + tuple(r.shaft_orders)
+    return Tachometer(orders, quadrature=r.quadrature)
+
+
+class Decentralized:
+    """One SISO controller per actuator/sensor pair (strut m drives on foot sensor m only)."""
+
+    def __init__(self, controllers: list[Controller]):
+        self.controllers = controllers
+        self.name = controllers[0].name
+        self.n_act = self.n_err = len(controllers)
+        self.n_refs = controllers[0].n_refs
+        self._y = np.zeros(1)
+
+    def update(self, e, r, out):
+        y = self._y
+        for m, c in enumerate(self.controllers):
+            c.update(e[m : m + 1], r, out=y)
+            out[m] = y[0]
+        return out
+
+    def reset(self):
+        for c in self.controllers:
+            c.reset()
+
+    @property
+    def weights(self) -> np.ndarray:
+        return np.concatenate([c.weights for c in self.controllers], axis=0)
+
+    @property
+    def divergence(self):
+        ds = [c.divergence for c in self.controllers if c.divergence is not None]
+        return min(ds, key=lambda d: d.index) if ds else None
+
+    def describe(self) -> dict:
+        return self.controllers[0].describe() | {"structure": "decentralized", "n_act": self.n_act,
+                                                  "n_err": self.n_err}
+
+
+def needs_identification(name: str) -> bool:
+    return name != "off"
+
+
+def build_controller(scene: Scene, ident: PathIdentification | None, n_refs: int, limits):
+    """The scene's controller on the identified path (None for ``off``)."""
+    c = scene.controller
+    if c.name == "off":
+        return None
+    cls = CONTROLLERS[c.name]
+    limit = (-c.limit_v, c.limit_v) if c.limit_v > 0 else limits
+    mpsmc = c.name in ("mpsmc", "mpsm-lms")
+
+    def one(idn: PathIdentification, n: int):
+        kw = dict(c.params, path=idn.path, limit=limit)
+        if mpsmc:
+            kw["model"] = idn.arx
+        return make_controller(cls.name, n_refs, n, n, **kw)
+
+    if c.structure == "decentralized":
+        return Decentralized([one(ident.diagonal(i), 1) for i in range(ident.path.n_act)])
+    return one(ident, ident.path.n_act)
+
+
+@dataclass
+class _Progress:
+    bar: object = None
+
+    def __call__(self, n):
+        if self.bar is not None:
+            self.bar.update(n)
+
+
+def simulate(scene: Scene, progress: bool = False, identification: PathIdentification | None = None) -> SimResult:
+    """Run ``scene`` (its ``controller`` section says which controller; ``off`` for none)."""
+    t_wall = time.perf_counter()
+    s = scene.sim
+    plant = build_plant(scene)
+    physics_hz = 1.0 / plant.dt
+    div = s.control_divider
+    control_hz = physics_hz / div
+    plant.settle(s.settle_s)
+    loop = ClosedLoop(plant, div, delay=scene.sensing.delay_samples, noise_rms=scene.sensing.noise_rms,
+                      antialias_hz=scene.sensing.antialias_hz, seed=s.seed)
+    ident = identification
+    if ident is None and needs_identification(scene.controller.name):
+        idn = scene.identification
+        ident = identify_control_path(loop, round(idn.duration_s * control_hz), idn.probe_rms_v, idn.fir_taps,
+                                      idn.arx_na, idn.arx_nb, idn.holdout, s.seed)
+    gen = build_excitation(scene, physics_hz, s.seed)
+    tach = build_tachometer(scene)
+    n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
+    n = n_off + n_on
+    block = gen.next(n * div)
+    excitation = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
+    theta = block.shaft_angle_rad[div - 1 :: div]  # shaft angle at each sample instant
+    reference = np.ascontiguousarray(tach.reference(theta))
+    ctrl = build_controller(scene, ident, reference.shape[1], plant.drive_limits)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, unit="tick", desc=f"{scene.name}: {scene.controller.name}", leave=False)
+    prog = _Progress(bar)
+    loop.reset()
+    t_loop = time.perf_counter()
+    off = loop.run(n_off, excitation=excitation[: n_off * div], record_divider=s.record_divider, on_block=prog)
+    segments, weights, w_index = [], [], []
+    every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
+    done = 0
+    while done < n_on:
+        m = min(every, n_on - done)
+        a = (n_off + done) * div
+        seg = loop.run(m, excitation=excitation[a : a + m * div], reference=reference[n_off + done : n_off + done + m],
+                       controller=ctrl, record_divider=s.record_divider, on_block=prog)
+        segments.append(seg)
+        if ctrl is not None:
+            weights.append(ctrl.weights)
+            w_index.append(n_off + done + m - 1)
+        done += m
+    loop_wall_s = time.perf_counter() - t_loop
+    if bar is not None:
+        bar.close()
+    cat = lambda name: np.concatenate([getattr(off, name)] + [getattr(g, name) for g in segments])  # noqa: E731
+    divergence = None if ctrl is None else ctrl.divergence
+    return SimResult(
+        scene=scene.to_dict(),
+        controller=scene.controller.name,
+        controller_info={} if ctrl is None else ctrl.describe(),
+        physics_hz=physics_hz,
+        control_hz=control_hz,
+        n_off=n_off,
+        error=cat("error"),
+        drive=cat("drive"),
+        monitor=cat("monitor"),
+        record_divider=s.record_divider,
+        reference=reference,
+        excitation_n=block.force_n[div - 1 :: div].copy(),
+        shaft_hz=block.shaft_hz[div - 1 :: div].copy(),
+        weights=np.array(weights) if weights else np.zeros((0, 0, 0, 0)),
+        weight_index=np.array(w_index, dtype=np.int64),
+        divergence_index=None if divergence is None else n_off + divergence.index,
+        divergence_reason=None if divergence is None else divergence.reason,
+        error_names=list(plant.error_names),
+        actuator_names=list(plant.actuator_names),
+        monitor_names=list(plant.monitor_names),
+        reference_labels=list(tach.labels),
+        lines=[(ln.label, ln.freq_hz) for ln in gen.lines()],
+        drive_limits=plant.drive_limits,
+        identification_fit_db=None if ident is None else {"fir": ident.fir_fit_db.tolist(),
+                                                         "arx": ident.arx_fit_db.tolist()},
+        wall_s=time.perf_counter() - t_wall,
+        loop_wall_s=loop_wall_s,
+    )
