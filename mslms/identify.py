@@ -106,7 +106,7 @@ def identify_control_path(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, ta
     plant.set_state(state)
     loop.reset()
     u, e = rec.computed[:-1], rec.error[1:]  # drive at tick j, error sampled at tick j + 1
-    n_fit = int(round(u.shape[0] * (1.0 - holdout)))
+    n_fit = round(u.shape[0] * (1.0 - holdout))
     h = fit_fir(u[:n_fit], e[:n_fit], taps)
     arx = ARXModel.fit(u[:n_fit], e[:n_fit], na, nb)
     fir_db = _fit_db(e[n_fit:], _fir_predict(h, u)[n_fit:])

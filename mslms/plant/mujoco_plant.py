@@ -9,6 +9,7 @@ accelerometer reads +g at rest).
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import mujoco
@@ -26,7 +27,7 @@ def _index(idx: list[int]):
     if len(idx) == 1:
         return slice(idx[0], idx[0] + 1)
     step = idx[1] - idx[0]
-    if step > 0 and all(b - a == step for a, b in zip(idx, idx[1:], strict=False)):
+    if step > 0 and all(b - a == step for a, b in itertools.pairwise(idx)):
         return slice(idx[0], idx[-1] + 1, step)
     return np.asarray(idx)
 
