@@ -19,7 +19,7 @@ def _fmt(value: Any) -> str:
 def check_int(name: str, value: Any, low: int = 1, high: int | None = None) -> int:
     """Return ``value`` as int after checking ``low <= value <= high``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer >= {low}, got {_fmt(value)}")
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     value = int(value)
     if value < low or (high is not None and value > high):
         valid = f">= {low}" if high is None else f"in [{low}, {high}]"
