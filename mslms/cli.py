@@ -10,6 +10,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3  # only with --strict
 
@@ -52,10 +54,8 @@ def _cmd_paper(args) -> int:
 def _scene(args, controller: str | None = None):
     from .scene import load_scene
 
-    overrides = [parse_override(s) for s in args.set]
-    if controller is not None:
-        overrides.append(("controller.name", controller))
-    return load_scene(args.scene, overrides)
+    scene = load_scene(args.scene, [parse_override(s) for s in args.set])
+    return scene if controller is None else scene.with_controller(controller)
 
 
 def _finish(summary: dict, args) -> int:
@@ -83,6 +83,98 @@ def _cmd_run(args) -> int:
     print(tone_table(summary))
     print(f"\nwrote {out / 'result.npz'}, {out / 'summary.json'} and {len(figures)} figure(s) in {out}")
     return _finish(summary, args)
+
+
+def _cmd_compare(args) -> int:
+    from .atomic import write_json
+    from .evaluate import compare_table, summarize
+    from .sim import identify_scene, simulate
+
+    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not names:
+        raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
+    base = _scene(args)
+    scenes = {name: base.with_controller(name) for name in names}  # validates every name first
+    ident = identify_scene(base) if any(n != "off" for n in names) else None  # one path model for all
+    results, summaries = {}, {}
+    for name, scene in scenes.items():
+        results[name] = simulate(scene, progress=not args.no_progress, identification=ident)
+        summaries[name] = summarize(results[name])
+    out = Path(args.out)
+    write_json(out / "compare.json", {"scene": base.name, "controllers": summaries})
+    figures = []
+    if not args.no_figures:
+        from .plots.compare_figures import write_compare_figures
+
+        figures = write_compare_figures(results, summaries, out)
+    print(compare_table(summaries))
+    print(f"\nwrote {out / 'compare.json'} and {len(figures)} figure(s) in {out}")
+    return EXIT_DIVERGED if args.strict and any(s["diverged"] for s in summaries.values()) else 0
+
+
+def _cmd_transmissibility(args) -> int:
+    from .atomic import write_json
+    from .transmissibility import transmissibility
+
+    scene = _scene(args)
+    data = transmissibility(scene, args.controller)
+    out = Path(args.out)
+    write_json(out / "transmissibility.json", data)
+    figures = []
+    if not args.no_figures:
+        from .plots.frf_figures import write_transmissibility_figure
+
+        figures = [write_transmissibility_figure(data, out / "transmissibility.png")]
+    f = np.asarray(data["freq_hz"])
+    print(f"{scene.name}: transmissibility, controller {data['controller']}"
+          + ("  ** DIVERGED" if data["diverged"] else ""))
+    print(f"{'path':<32}{'unit':<18}{'peak passive':>14}{'at Hz':>9}")
+    for label, p in data["paths"].items():
+        mag = np.asarray(p["passive"])
+        k = int(np.argmax(mag))
+        print(f"{label:<32}{p['unit']:<18}{20 * np.log10(mag[k]):>11.1f} dB{f[k]:>9.1f}")
+    print(f"\nwrote {out / 'transmissibility.json'} and {len(figures)} figure(s) in {out}")
+    return EXIT_DIVERGED if args.strict and data["diverged"] else 0
+
+
+def _cmd_identify(args) -> int:
+    from .atomic import atomic_path, write_json
+    from .identify import linearization_check
+    from .sim import build_plant, identify_path, make_loop
+
+    scene = _scene(args)
+    plant = build_plant(scene)
+    plant.settle(scene.sim.settle_s)
+    ident = identify_path(scene, make_loop(scene, plant))
+    lin = linearization_check(plant, seed=scene.sim.seed)
+    out = Path(args.out)
+    with atomic_path(out / "identification.npz") as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, fir=ident.path.fir, arx_a=ident.arx.a, arx_b=ident.arx.b, A=lin["A"], B=lin["B"],
+                            C=lin["C"], D=lin["D"], control_hz=ident.control_hz, physics_hz=1.0 / plant.dt)
+    summary = {
+        "scene": scene.name, "control_hz": ident.control_hz, "fir_taps": ident.path.n_taps,
+        "arx_orders": [int(ident.arx.a.shape[0]), int(ident.arx.b.shape[0])],
+        "fir_fit_db": dict(zip(plant.error_names, ident.fir_fit_db.round(2).tolist(), strict=True)),
+        "arx_fit_db": dict(zip(plant.error_names, ident.arx_fit_db.round(2).tolist(), strict=True)),
+        "linearization": {"max_abs_eig": lin["max_abs_eig"], "stable": lin["max_abs_eig"] < 1.0,
+                          "fit_db": dict(zip(plant.error_names, np.round(lin["fit_db"], 2).tolist(), strict=True)),
+                          "modes": lin["modes"]},
+    }
+    write_json(out / "identification.json", summary)
+    figures = []
+    if not args.no_figures:
+        from .plots.frf_figures import write_identification_figure
+
+        figures = [write_identification_figure(ident, out / "identification.png")]
+    print(f"{scene.name}: control path identified at {ident.control_hz:g} Hz (held-out fit, dB)")
+    print(f"{'sensor':<14}{'FIR':>8}{'ARX':>8}{'linearisation':>15}")
+    for i, sname in enumerate(plant.error_names):
+        print(f"{sname:<14}{ident.fir_fit_db[i]:>8.1f}{ident.arx_fit_db[i]:>8.1f}{lin['fit_db'][i]:>15.1f}")
+    stable = "stable" if lin["max_abs_eig"] < 1 else "UNSTABLE"
+    print(f"linearisation: max |eig| = {lin['max_abs_eig']:.6f} ({stable}); modes (Hz): "
+          + ", ".join(f"{m['freq_hz']:.1f}" for m in lin["modes"]))
+    print(f"\nwrote {out / 'identification.json'}, {out / 'identification.npz'} and {len(figures)} figure(s)")
+    return 0
 
 
 def _cmd_list(args) -> int:
@@ -131,6 +223,21 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--controller", help="override the scene's controller (off, lms, fxlms, ...)")
     _common(pr, "results/run")
     pr.set_defaults(func=_cmd_run)
+    pc = sub.add_parser("compare", help="run a scene with several controllers: one table, overlay plots")
+    pc.add_argument("scene")
+    pc.add_argument("--controllers", default="off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms",
+                    help="comma-separated controller names (default: off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms)")
+    _common(pc, "results/compare")
+    pc.set_defaults(func=_cmd_compare)
+    pt = sub.add_parser("transmissibility", help="H1 transmissibility, passive and controlled")
+    pt.add_argument("scene")
+    pt.add_argument("--controller", help="controller for the controlled curve (default: the scene's; off = passive)")
+    _common(pt, "results/transmissibility")
+    pt.set_defaults(func=_cmd_transmissibility)
+    pi = sub.add_parser("identify", help="identify the control path; check the MuJoCo linearisation")
+    pi.add_argument("scene")
+    _common(pi, "results/identify")
+    pi.set_defaults(func=_cmd_identify)
     pl = sub.add_parser("list", help="list scenes, models and controllers (with their parameters)")
     pl.set_defaults(func=_cmd_list)
     return p

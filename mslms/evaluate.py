@@ -100,3 +100,25 @@ def tone_table(summary: dict) -> str:
 
 def _fmt(v) -> str:
     return "n/a" if v is None else f"{v:.1f}"
+
+
+def compare_table(summaries: dict[str, dict]) -> str:
+    """One table: per tone the attenuation (dB, mean over the error sensors / worst sensor) per controller."""
+    names = list(summaries)
+    first = next(iter(summaries.values()))
+    head = f"{'line':<12}{'f, Hz':>9}" + "".join(f"{n:>16}" for n in names)
+    out = [f"{first['scene']}: per-tone attenuation, dB: mean over sensors / worst sensor", head]
+    for i, t in enumerate(first["tones"]):
+        cells = "".join(f"{_mean_worst(summaries[n]['tones'][i]['attenuation_db']):>16}" for n in names)
+        out.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
+    cells = "".join(f"{_mean_worst(summaries[n]['broadband_attenuation_db']):>16}" for n in names)
+    out.append(f"{'broadband':<12}{'':>9}{cells}")
+    out.append(f"{'rms drive V':<21}" + "".join(
+        f"{(summaries[n]['effort'] or {}).get('rms_v', 0.0) or 0.0:>16.2f}" for n in names))
+    out.append(f"{'diverged':<21}" + "".join(f"{('YES' if summaries[n]['diverged'] else 'no'):>16}" for n in names))
+    return "\n".join(out)
+
+
+def _mean_worst(per_sensor: dict) -> str:
+    vals = [v for v in per_sensor.values() if v is not None]
+    return f"{np.mean(vals):.1f} / {min(vals):.1f}" if vals else "n/a"

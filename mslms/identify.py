@@ -113,3 +113,50 @@ def identify_control_path(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, ta
     arx_db = _fit_db(e[n_fit:], arx.simulate(u)[n_fit:])
     return PathIdentification(path=ControlPath(fir=h), arx=arx, fir_fit_db=fir_db, arx_fit_db=arx_db, drive=u,
                               error=e, n_fit=n_fit, control_hz=loop.control_hz)
+
+
+def linearization_check(plant, n_steps: int = 4000, probe_v: float = 1.0, seed: int = 0, eps: float = 1e-6) -> dict:
+    """Linearise the plant about its current (settled) state and check the model against the simulation.
+
+    A seeded white-noise drive (``probe_v`` rms) on the control actuators is applied at the physics rate for
+    ``n_steps``; the discrete model x+ = A x + B u, s = C x + D u predicts the error sensors' dynamic part.
+    The plant state is restored afterwards.
+
+    Returns
+    -------
+    dict
+        ``max_abs_eig`` (spectral radius of A; < 1 is stable), ``modes`` (list of {"freq_hz", "zeta"} of the
+        oscillatory eigenvalues), ``fit_db`` (per error sensor, 10 log10 of normalised prediction error),
+        and the matrices ``A, B, C, D``.
+    """
+    import mujoco
+
+    state = plant.get_state()
+    A, B, C, D = plant.linearize(eps)
+    z = np.linalg.eigvals(A)
+    s = np.log(z.astype(complex)) / plant.dt
+    modes = sorted(({"freq_hz": float(abs(v) / (2 * np.pi)), "zeta": float(-v.real / abs(v))}
+                    for v in s if v.imag > 1e-6), key=lambda m: m["freq_hz"])
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 31]))
+    act = plant.actuator_ids(plant.actuator_names)
+    err = plant.sensor_indices(plant.error_names)
+    u = rng.standard_normal((n_steps, len(act))) * probe_v
+    m, d = plant.model, plant.data
+    sim = np.empty((n_steps, len(err)))
+    rest = d.sensordata[err].copy()  # settled, zero drive
+    d.ctrl[:] = 0.0
+    for k in range(n_steps):
+        d.ctrl[act] = u[k]
+        mujoco.mj_step(m, d)  # sensors are evaluated at the start of the step, with this step's control
+        sim[k] = d.sensordata[err] - rest
+    plant.set_state(state)
+    d.ctrl[:] = 0.0
+    Bu, Cs, Ds = B[:, act], C[err], D[np.ix_(err, act)]
+    x = np.zeros(A.shape[0])
+    pred = np.empty_like(sim)
+    for k in range(n_steps):
+        pred[k] = Cs @ x + Ds @ u[k]
+        x = A @ x + Bu @ u[k]
+    fit = 10 * np.log10(np.sum((sim - pred) ** 2, axis=0) / np.maximum(np.sum(sim**2, axis=0), 1e-300))
+    return {"max_abs_eig": float(np.max(np.abs(z))), "modes": modes, "fit_db": fit.tolist(), "A": A, "B": B,
+            "C": C, "D": D, "simulated": sim, "predicted": pred}

@@ -146,7 +146,12 @@ class ControllerSection:
     name: str = "fxlms"
     structure: str = "multichannel"  # multichannel (M x L) | decentralized (one SISO controller per strut)
     limit_v: float = 0.0  # drive limit, V; 0 = the actuators' ctrlrange
+    # feedforward of every algorithm that has the option (nlms, sm-lms1/2, mpsm-lms) filtered through the
+    # identified path: the strut paths have well over 90 degrees of phase at the mesh tones
+    filtered_reference: bool = True
     params: dict = field(default_factory=dict)
+    # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
+    tuning: dict = field(default_factory=dict)
 
     def check(self, err):
         if self.structure not in ("multichannel", "decentralized"):
@@ -234,17 +239,22 @@ class Scene:
             d = asdict(getattr(self, s))
             if s == "controller":
                 d = {k: v for k, v in d.items() if k != "params"} | d["params"]
+                if not d["tuning"]:
+                    del d["tuning"]
             out[s] = d
         return out
 
-    def with_controller(self, name: str) -> Scene:
-        """The same scene with another controller; parameters not valid for it are dropped."""
+    def with_controller(self, name: str, **params) -> Scene:
+        """The same scene with another controller: the scene's parameters that it has, then ``params``."""
         from .control import get_controller
 
         valid = {f.name for f in fields(get_controller(name).Params)} if name != "off" else set()
-        params = {k: v for k, v in self.controller.params.items() if k in valid}
+        tuned = self.controller.tuning.get(name, {})
+        params = {k: v for k, v in self.controller.params.items() if k in valid} | tuned | params
         ctrl = ControllerSection(name=name, structure=self.controller.structure, limit_v=self.controller.limit_v,
-                                 params=params)
+                                 filtered_reference=self.controller.filtered_reference, params=params,
+                                 tuning=self.controller.tuning)
+        _check_controller(ctrl, self.path or "<scene>")
         return Scene(**{**{f.name: getattr(self, f.name) for f in fields(self)}, "controller": ctrl})
 
 
@@ -287,7 +297,7 @@ def _section(cls, name: str, raw: dict, where: str):
     if not isinstance(raw, dict):
         raise SceneError(f"{where}: [{name}] must be a table, got {raw!r}")
     hints = typing.get_type_hints(cls)
-    names = [f.name for f in fields(cls) if f.name != "params"]
+    names = [f.name for f in fields(cls) if f.name not in ("params", "tuning")]
     kwargs: dict[str, Any] = {}
     extra: dict[str, Any] = {}
     for key, value in raw.items():
@@ -298,6 +308,7 @@ def _section(cls, name: str, raw: dict, where: str):
             raise SceneError(f"{where}: unknown key {name}.{key}; valid: {', '.join(names)}")
         kwargs[key] = _coerce(hints[key], value, f"{where}: {name}.{key}")
     if cls is ControllerSection:
+        kwargs["tuning"] = extra.pop("tuning", {})
         kwargs["params"] = extra
     obj = cls(**kwargs)
 
@@ -340,6 +351,21 @@ def _coerce(tp, value, label: str):
 def _check_controller(c: ControllerSection, where: str) -> None:
     from .control import CONTROLLERS
 
+    if not isinstance(c.tuning, dict):
+        raise SceneError(f"{where}: controller.tuning must be a table of tables, got {c.tuning!r}")
+    for name, params in c.tuning.items():
+        if name not in CONTROLLERS or not isinstance(params, dict):
+            raise SceneError(f"{where}: controller.tuning.{name} is invalid; must be a table named after one of "
+                             f"{', '.join(CONTROLLERS)}")
+        valid = [f.name for f in fields(CONTROLLERS[name].Params)]
+        for k in params:
+            if k not in valid:
+                raise SceneError(f"{where}: unknown key controller.tuning.{name}.{k}; valid: {', '.join(valid)}")
+        try:
+            CONTROLLERS[name].Params(**params)
+        except (ValueError, TypeError) as exc:
+            raise SceneError(f"{where}: controller.tuning.{name}.{exc}") from None
+
     if c.name == "off":
         if c.params:
             raise SceneError(f"{where}: controller 'off' takes no parameters, got {sorted(c.params)}")
@@ -352,7 +378,7 @@ def _check_controller(c: ControllerSection, where: str) -> None:
     for k in c.params:
         if k not in valid:
             raise SceneError(f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
-                             f"{', '.join(['name', 'structure', 'limit_v', *valid])}")
+                             f"{', '.join(['name', 'structure', 'limit_v', 'filtered_reference', *valid])}")
     try:
         cls.Params(**c.params)
     except (ValueError, TypeError) as exc:

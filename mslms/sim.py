@@ -8,7 +8,7 @@ together (through :class:`mslms.loop.ClosedLoop`); everything it records goes in
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -67,6 +67,10 @@ class Decentralized:
         for c in self.controllers:
             c.reset()
 
+    def arm_watchdog(self, mean_square: float) -> None:
+        for c in self.controllers:
+            c.arm_watchdog(mean_square)
+
     @property
     def weights(self) -> np.ndarray:
         return np.concatenate([c.weights for c in self.controllers], axis=0)
@@ -81,8 +85,23 @@ class Decentralized:
                                                   "n_err": self.n_err}
 
 
-def needs_identification(name: str) -> bool:
-    return name != "off"
+def make_loop(scene: Scene, plant: MujocoPlant) -> ClosedLoop:
+    return ClosedLoop(plant, scene.sim.control_divider, delay=scene.sensing.delay_samples,
+                      noise_rms=scene.sensing.noise_rms, antialias_hz=scene.sensing.antialias_hz, seed=scene.sim.seed)
+
+
+def identify_path(scene: Scene, loop: ClosedLoop) -> PathIdentification:
+    """The scene's control-path identification, from the plant's current (settled) state."""
+    idn = scene.identification
+    return identify_control_path(loop, round(idn.duration_s * loop.control_hz), idn.probe_rms_v, idn.fir_taps,
+                                 idn.arx_na, idn.arx_nb, idn.holdout, scene.sim.seed)
+
+
+def identify_scene(scene: Scene) -> PathIdentification:
+    """Build and settle the scene's plant and identify its control path (shared by compared controllers)."""
+    plant = build_plant(scene)
+    plant.settle(scene.sim.settle_s)
+    return identify_path(scene, make_loop(scene, plant))
 
 
 def build_controller(scene: Scene, ident: PathIdentification | None, n_refs: int, limits):
@@ -94,8 +113,12 @@ def build_controller(scene: Scene, ident: PathIdentification | None, n_refs: int
     limit = (-c.limit_v, c.limit_v) if c.limit_v > 0 else limits
     mpsmc = c.name in ("mpsmc", "mpsm-lms")
 
+    has_filtered = "filtered" in {f.name for f in fields(cls.Params)}
+
     def one(idn: PathIdentification, n: int):
         kw = dict(c.params, path=idn.path, limit=limit)
+        if has_filtered:
+            kw.setdefault("filtered", c.filtered_reference)
         if mpsmc:
             kw["model"] = idn.arx
         return make_controller(cls.name, n_refs, n, n, **kw)
@@ -123,13 +146,10 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     div = s.control_divider
     control_hz = physics_hz / div
     plant.settle(s.settle_s)
-    loop = ClosedLoop(plant, div, delay=scene.sensing.delay_samples, noise_rms=scene.sensing.noise_rms,
-                      antialias_hz=scene.sensing.antialias_hz, seed=s.seed)
+    loop = make_loop(scene, plant)
     ident = identification
-    if ident is None and needs_identification(scene.controller.name):
-        idn = scene.identification
-        ident = identify_control_path(loop, round(idn.duration_s * control_hz), idn.probe_rms_v, idn.fir_taps,
-                                      idn.arx_na, idn.arx_nb, idn.holdout, s.seed)
+    if ident is None and scene.controller.name != "off":
+        ident = identify_path(scene, loop)
     gen = build_excitation(scene, physics_hz, s.seed)
     tach = build_tachometer(scene)
     n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
@@ -149,6 +169,8 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     loop.reset()
     t_loop = time.perf_counter()
     off = loop.run(n_off, excitation=excitation[: n_off * div], record_divider=s.record_divider, on_block=prog)
+    if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
+        ctrl.arm_watchdog(max(float(np.mean(off.error[n_off // 2 :] ** 2)), 1e-300))
     segments, weights, w_index = [], [], []
     every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
     done = 0

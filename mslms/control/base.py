@@ -302,6 +302,19 @@ class Controller:
         for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF):
             self._ib[i] = 0
 
+    def arm_watchdog(self, mean_square: float) -> None:
+        """Give the watchdog the error level with control off (mean square per sensor, > 0).
+
+        Without it the level is taken from the first ``watchdog.window`` samples after the start, which a
+        controller that goes unstable at once has already inflated; a closed loop knows the level from its
+        control-off window and should say so.
+        """
+        ms = check_float("mean_square", mean_square, 0.0, low_open=True)
+        par = self._section(K.S_PAR)
+        par[K.P_MSREF] = ms
+        par[K.P_MSF] = ms
+        self._ib[K.I_NREF] = self._ib[K.I_NREFMAX]
+
     # ---- inspection -----------------------------------------------------------------------------------
     @property
     def taps(self) -> int:
