@@ -23,10 +23,16 @@ from .signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tac
 _WEIGHT_RECORDS_PER_S = 200  # weight snapshots per simulated second (weights are small but many)
 
 
-def build_plant(scene: Scene) -> MujocoPlant:
+def build_plant(scene: Scene, nominal: bool = False) -> MujocoPlant:
+    """The scene's plant; ``nominal`` ignores its mass/stiffness perturbation."""
     p = scene.plant
     return MujocoPlant(scene.model_path(), p.actuators, p.error_sensors, p.monitor_sensors, p.excitation_channels,
-                       p.excitation_gains, mass_scale=p.mass_scale, stiffness_scale=p.stiffness_scale)
+                       p.excitation_gains, mass_scale=1.0 if nominal else p.mass_scale,
+                       stiffness_scale=1.0 if nominal else p.stiffness_scale)
+
+
+def perturbed(scene: Scene) -> bool:
+    return scene.plant.mass_scale != 1.0 or scene.plant.stiffness_scale != 1.0
 
 
 def build_excitation(scene: Scene, fs_hz: float, seed: int) -> GearMeshGenerator:
@@ -98,8 +104,9 @@ def identify_path(scene: Scene, loop: ClosedLoop) -> PathIdentification:
 
 
 def identify_scene(scene: Scene) -> PathIdentification:
-    """Build and settle the scene's plant and identify its control path (shared by compared controllers)."""
-    plant = build_plant(scene)
+    """Identify the control path on the NOMINAL plant (mass and stiffness scales 1): controllers are designed
+    on the nominal plant and run on the scene's (possibly perturbed) one."""
+    plant = build_plant(scene, nominal=True)
     plant.settle(scene.sim.settle_s)
     return identify_path(scene, make_loop(scene, plant))
 
@@ -149,7 +156,7 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     loop = make_loop(scene, plant)
     ident = identification
     if ident is None and scene.controller.name != "off":
-        ident = identify_path(scene, loop)
+        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, loop)
     gen = build_excitation(scene, physics_hz, s.seed)
     tach = build_tachometer(scene)
     n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)

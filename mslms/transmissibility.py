@@ -16,7 +16,16 @@ from scipy import signal as sps
 
 from .metrics import h1_frf
 from .scene import Scene
-from .sim import build_controller, build_excitation, build_plant, build_tachometer, identify_path, make_loop
+from .sim import (
+    build_controller,
+    build_excitation,
+    build_plant,
+    build_tachometer,
+    identify_path,
+    identify_scene,
+    make_loop,
+    perturbed,
+)
 
 _CONVERGE_S = 1.0
 
@@ -44,7 +53,7 @@ def measure(scene: Scene, controlled: bool) -> dict:
     force = _broadband(scene, n * div, physics_hz, control_hz, scene.sim.seed)
     ctrl, reference = None, None
     if controlled:
-        ident = identify_path(scene, loop)
+        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, loop)
         block = build_excitation(scene, physics_hz, scene.sim.seed).next(n * div)
         force = force + block.force_n
         reference = build_tachometer(scene).reference(block.shaft_angle_rad[div - 1 :: div])
