@@ -9,8 +9,8 @@
   hub (gearbox z = +0.88, focal-point pylon). Anti-torque membrane: four horizontal tangential links
   (pinwheel) in the plane gearbox z = -0.28, from the gearbox to posts on the deck.
 
-  Inputs u (nu = 9):  piezo0..piezo3 (V, ctrl > 0 lengthens the strut, clamped to +-100 V, 5 kHz
-    amplifier) | mesh_fx, mesh_fy, mesh_fz (N), mesh_mz (N m) at site "mesh", gearbox axes |
+  Inputs u (nu = 6):  piezo0..piezo3 (V, ctrl > 0 lengthens the strut, clamped to +-100 V, 5 kHz
+    amplifier) | mesh_force (N along the mesh line of action, with its torque ripple) at site "mesh" |
     rotor_thrust (N, vibratory part; a steady 40 kN is always applied).
   Sensors (3 values each, site frames, site z along the strut from foot to gearbox):
     foot0_acc..foot3_acc (error sensors, deck side), top0_acc..top3_acc (gearbox side), m/s^2, include g;
@@ -210,16 +210,13 @@
     <general name="piezo1" class="strut" tendon="strut1"/>
     <general name="piezo2" class="strut" tendon="strut2"/>
     <general name="piezo3" class="strut" tendon="strut3"/>
-    <!-- u[4:8]: gear-mesh excitation at site "mesh", in gearbox axes: the three mesh-force components
-         (N) and the torque ripple about the gearbox's vertical (output-shaft) axis (N m). The force acts
-         at the off-centre mesh point, so it also produces moments about the centre of mass.
-         gear = unit direction, so ctrl is the force/moment itself; unlimited (not a saturating device).
-         (mesh_mx/mesh_my are left out: each site actuator costs ~0.15 us per mj_step here.) -->
-    <motor name="mesh_fx" site="mesh" gear="1 0 0 0 0 0" ctrllimited="false"/>
-    <motor name="mesh_fy" site="mesh" gear="0 1 0 0 0 0" ctrllimited="false"/>
-    <motor name="mesh_fz" site="mesh" gear="0 0 1 0 0 0" ctrllimited="false"/>
-    <motor name="mesh_mz" site="mesh" gear="0 0 0 0 0 1" ctrllimited="false"/>
-    <!-- u[8]: rotor thrust at the hub along the mast (N) = 4.0e4 + ctrl. biasprm 4.0e4 N: steady hover
+    <!-- u[4]: gear-mesh excitation at site "mesh", gearbox axes: ctrl = the mesh force (N) along the line of
+         action (0.34, 0.20, 0.92) (unit to 0.3 %: a spiral-bevel mesh, mostly axial/vertical) plus the torque
+         ripple it makes about the output shaft, 0.12 N m per N (the 0.12 m pitch radius). One actuator for
+         force and moment: one scalar input per step, and each site actuator costs ~0.15 us per mj_step.
+         Unlimited (not a saturating device). -->
+    <motor name="mesh_force" site="mesh" gear="0.34 0.2 0.92 0 0 0.12" ctrllimited="false"/>
+    <!-- u[5]: rotor thrust at the hub along the mast (N) = 4.0e4 + ctrl. biasprm 4.0e4 N: steady hover
          thrust of a ~4 t aircraft (4000 kg x 9.81 m/s^2, consistent with a 200 kg gearbox) -> settled strut
          tension ~10 kN each, the "kN to tens of kN" of DESIGN.md sec. 2; ctrl = vibratory hub thrust
          (N/rev loads), limited to +-1e4 N (assumed, 25 % of steady) -->

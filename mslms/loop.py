@@ -68,9 +68,9 @@ class ClosedLoop:
 
     def reset(self) -> None:
         """Empty the delay line and the filter (the plant state is the caller's)."""
-        self._ring = np.zeros((self.delay + 1, self.plant.n_act))
-        self._w = 0
+        self._pending = np.zeros((self.delay + 1, self.plant.n_act))  # computed, not yet applied drives
         self._filtered = np.zeros(self.plant.n_err)
+        self._tick = 0
 
     def run(self, n: int, excitation=None, reference=None, controller=None, probe=None,
             record_divider: int = 1, on_block=None) -> LoopRecord:
@@ -80,7 +80,8 @@ class ClosedLoop:
         ----------
         n : int
         excitation : ndarray, shape (n * divider, n_channels), optional
-            Excitation actuator values at each physics step (None: zero).
+            Excitation actuator values at each physics step (None: zero).  With one channel a shape
+            (n * divider,) array is accepted too (the cheapest: a scalar write per step).
         reference : ndarray, shape (n, R), optional
             Reference sample at each tick (needed with a controller).
         controller : optional
@@ -98,21 +99,26 @@ class ClosedLoop:
         ctrl, sd = d.ctrl, d.sensordata
         act, exc, err, mon = p._act, p._exc, p._err, p._mon
         rest = p._err_rest
-        div, delay = self.divider, self.delay
+        div, D = self.divider, self.delay
         L, M = p.n_err, p.n_act
         E = np.empty((n, L))
-        Y = np.empty((n, M))
-        C = np.empty((n, M))
-        P = np.empty((n // record_divider, len(p.monitor_names)))
+        # drives: rows 0..D hold the ones computed before this call; tick k applies row k and computes
+        # row k + D + 1, so the applied record is drives[:n] and the computed one drives[D + 1:]
+        drives = np.empty((n + D + 1, M))
+        drives[: D + 1] = self._pending
+        t0 = self._tick  # global tick count: the monitor decimation does not depend on how runs are split
+        first = (-t0) % record_divider
+        P = np.empty((0 if first >= n else (n - 1 - first) // record_divider + 1, len(p.monitor_names)))
         noise = self._rng.standard_normal((n, L)) * self.noise_rms if self.noise_rms > 0 else None
-        ring, nring = self._ring, delay + 1
-        y = np.zeros(M)
         aa, filt = self._aa, self._filtered
+        if excitation is not None and excitation.ndim == 2 and excitation.shape[1] == 1:
+            excitation = excitation[:, 0]
+        if excitation is not None and excitation.ndim == 1:
+            exc = exc.start  # one channel: a scalar write per physics step
+        zeros = np.zeros(M)
         j = 0
         for k in range(n):
-            ring_out = ring[(self._w + 1) % nring]  # computed `delay` ticks before the last one
-            ctrl[act] = ring_out
-            Y[k] = ring_out
+            ctrl[act] = drives[k]
             if excitation is not None:
                 for _ in range(div):
                     ctrl[exc] = excitation[j]
@@ -131,18 +137,19 @@ class ClosedLoop:
                 e += noise[k]
             E[k] = e
             if controller is not None:
-                controller.update(e, reference[k], out=y)
+                controller.update(e, reference[k], out=drives[k + D + 1])
             elif probe is not None:
-                y = probe[k]
-            self._w = (self._w + 1) % nring
-            ring[self._w] = y
-            C[k] = y
-            if k % record_divider == 0 and k // record_divider < P.shape[0]:
-                P[k // record_divider] = sd[mon]
+                drives[k + D + 1] = probe[k]
+            else:
+                drives[k + D + 1] = zeros
+            if (t0 + k) % record_divider == 0:
+                P[(k - first) // record_divider] = sd[mon]
             if on_block is not None and k % 1024 == 1023:
                 on_block(1024)
         if p._mon_rest.size:
             P -= p._mon_rest
+        self._pending = drives[n:].copy()
+        self._tick = t0 + n
         if on_block is not None:
             on_block(n % 1024)
-        return LoopRecord(error=E, drive=Y, computed=C, monitor=P)
+        return LoopRecord(error=E, drive=drives[:n], computed=drives[D + 1 :], monitor=P)

@@ -60,10 +60,9 @@ class PlantSection:
     monitor_sensors: list[str] = field(
         default_factory=lambda: [f"top{i}_acc:z" for i in range(4)] + [f"foot{i}_force:z" for i in range(4)]
     )
-    excitation_channels: list[str] = field(default_factory=lambda: ["mesh_fx", "mesh_fy", "mesh_fz", "mesh_mz"])
-    # gain of each channel per newton of mesh force: a bevel-mesh line of action (unit vector) and the
-    # torque ripple about the output shaft (N m per N, the pitch radius)
-    excitation_gains: list[float] = field(default_factory=lambda: [0.34, 0.2, 0.92, 0.12])
+    excitation_channels: list[str] = field(default_factory=lambda: ["mesh_force"])
+    # gain of each channel per newton of mesh force (the model's gear vector carries the line of action)
+    excitation_gains: list[float] = field(default_factory=lambda: [1.0])
 
     def check(self, err):
         if not self.mass_scale > 0:
@@ -222,14 +221,13 @@ class Scene:
     transmissibility: TransmissibilitySection
 
     def model_path(self) -> Path:
-        """The model file: relative to the scene file's folder first, then to the repository root."""
+        """The model file: relative to the scene file's folder, the working folder, then the repository."""
         p = Path(self.plant.model)
         if p.is_absolute():
             return p
-        if self.path:
-            cand = Path(self.path).parent / p
-            if cand.exists():
-                return cand
+        for base in ([Path(self.path).parent] if self.path else []) + [Path.cwd()]:
+            if (base / p).exists():
+                return base / p
         return REPO_ROOT / p
 
     def to_dict(self) -> dict[str, Any]:

@@ -116,12 +116,11 @@ def test_gearbox_interface_names(gearbox):
             assert m.sensor(name).dim[0] == 3
         assert m.actuator(f"piezo{i}").trntype == mujoco.mjtTrn.mjTRN_TENDON
         assert m.tendon(f"strut{i}").id >= 0
-    for name in ("mesh_fx", "mesh_fy", "mesh_fz", "mesh_mz"):
-        assert m.actuator(name).trntype == mujoco.mjtTrn.mjTRN_SITE
+    assert m.actuator("mesh_force").trntype == mujoco.mjtTrn.mjTRN_SITE
     # piezo drive voltage saturates (ctrl clamped), the excitation does not
     piezo = [m.actuator(f"piezo{i}").id for i in range(4)]
     assert all(m.actuator_ctrllimited[piezo])
-    assert not m.actuator_ctrllimited[m.actuator("mesh_fz").id]
+    assert not m.actuator_ctrllimited[m.actuator("mesh_force").id]
 
 
 def test_gearbox_settles(gearbox):
