@@ -12,7 +12,7 @@ import copy
 import tomllib
 import types
 import typing
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -382,7 +382,3 @@ def _check_controller(c: ControllerSection, where: str) -> None:
     except (ValueError, TypeError) as exc:
         raise SceneError(f"{where}: controller.{exc}") from None
 
-
-def default_for(cls, name: str):
-    f = next(f for f in fields(cls) if f.name == name)
-    return f.default_factory() if f.default is MISSING else f.default

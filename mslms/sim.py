@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .control import CONTROLLERS, Controller, make_controller
+from .control import CONTROLLERS, Decentralized, make_controller
 from .identify import PathIdentification, identify_control_path
 from .loop import ClosedLoop
 from .plant import MujocoPlant
@@ -50,45 +50,6 @@ def build_tachometer(scene: Scene) -> Tachometer:
     r = scene.reference
     orders = mesh_orders(scene.excitation.teeth, tuple(r.harmonics)) + tuple(r.shaft_orders)
     return Tachometer(orders, quadrature=r.quadrature)
-
-
-class Decentralized:
-    """One SISO controller per actuator/sensor pair (strut m drives on foot sensor m only)."""
-
-    def __init__(self, controllers: list[Controller]):
-        self.controllers = controllers
-        self.name = controllers[0].name
-        self.n_act = self.n_err = len(controllers)
-        self.n_refs = controllers[0].n_refs
-        self._y = np.zeros(1)
-
-    def update(self, e, r, out):
-        y = self._y
-        for m, c in enumerate(self.controllers):
-            c.update(e[m : m + 1], r, out=y)
-            out[m] = y[0]
-        return out
-
-    def reset(self):
-        for c in self.controllers:
-            c.reset()
-
-    def arm_watchdog(self, mean_square: float) -> None:
-        for c in self.controllers:
-            c.arm_watchdog(mean_square)
-
-    @property
-    def weights(self) -> np.ndarray:
-        return np.concatenate([c.weights for c in self.controllers], axis=0)
-
-    @property
-    def divergence(self):
-        ds = [c.divergence for c in self.controllers if c.divergence is not None]
-        return min(ds, key=lambda d: d.index) if ds else None
-
-    def describe(self) -> dict:
-        return self.controllers[0].describe() | {"structure": "decentralized", "n_act": self.n_act,
-                                                  "n_err": self.n_err}
 
 
 def make_loop(scene: Scene, plant: MujocoPlant) -> ClosedLoop:

@@ -22,6 +22,7 @@ This package imports numpy, scipy and numba only (no mujoco, matplotlib or viser
 
 from . import fxlms, lms, mpsmc, nlms, smlms  # noqa: F401  (register the algorithms)
 from .base import Controller, Divergence, Params, Watchdog
+from .decentralized import Decentralized
 from .mpsmc import MPSMCDesign, design_mpsmc
 from .paths import ARXModel, ControlPath
 from .registry import CONTROLLERS, controller_names, get_controller, make_controller, register
@@ -32,6 +33,7 @@ __all__ = [
     "ARXModel",
     "ControlPath",
     "Controller",
+    "Decentralized",
     "Divergence",
     "MPSMCDesign",
     "Params",

@@ -62,7 +62,7 @@ def write_transmissibility_figure(data: dict, out_path) -> Path:
         axes[-1, 0].set_xlim(float(f[keep].min()), float(f[keep].max()))
     axes[-1, 0].set_xlabel("frequency, Hz")
     fig.suptitle("transmissibility: passive vs controlled", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_size_inches()[1]))  # leave the suptitle its own row
     out = Path(out_path)
     save(fig, out)
     return out
