@@ -112,6 +112,22 @@ def _unpack(ib, fb):
 
 
 @_inline
+def _dot4(sp, l, m, rbuf, q, n):
+    """sum_i sp[l, m, i] rbuf[q, i] with four interleaved partial sums: four independent add chains (a
+    fixed order, so every caller gets the same bits) instead of one serial chain, ~3x faster for long paths."""
+    a0 = a1 = a2 = a3 = 0.0
+    n4 = n - n % 4
+    for i in range(0, n4, 4):
+        a0 += sp[l, m, i] * rbuf[q, i]
+        a1 += sp[l, m, i + 1] * rbuf[q, i + 1]
+        a2 += sp[l, m, i + 2] * rbuf[q, i + 2]
+        a3 += sp[l, m, i + 3] * rbuf[q, i + 3]
+    for i in range(n4, n):
+        a0 += sp[l, m, i] * rbuf[q, i]
+    return (a0 + a1) + (a2 + a3)
+
+
+@_inline
 def _cfg(ib):
     """Sizes and modes as an integer tuple: loop-invariant locals for the compiler (no reloads)."""
     return (
@@ -168,10 +184,7 @@ def _output(cfg, ib, st, r, t, y_out):
                     for q in range(R):
                         for j in range(T - 1, 0, -1):
                             xf[l, m, q, j] = xf[l, m, q, j - 1]
-                        acc = 0.0
-                        for i in range(Ls):
-                            acc += sp[l, m, i] * rbuf[q, i]
-                        xf[l, m, q, 0] = acc
+                        xf[l, m, q, 0] = _dot4(sp, l, m, rbuf, q, Ls)
         for m in range(M):
             acc = 0.0
             for q in range(R):
