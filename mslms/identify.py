@@ -76,15 +76,6 @@ def fit_fir(u: np.ndarray, e: np.ndarray, taps: int) -> np.ndarray:
     return np.ascontiguousarray(theta.T.reshape(e.shape[1], M, taps))
 
 
-def _fir_predict(h: np.ndarray, u: np.ndarray) -> np.ndarray:
-    L, M, _ = h.shape
-    out = np.zeros((u.shape[0], L))
-    for l in range(L):
-        for m in range(M):
-            out[:, l] += np.convolve(u[:, m], h[l, m])[: u.shape[0]]
-    return out
-
-
 def _fit_db(e: np.ndarray, pred: np.ndarray) -> np.ndarray:
     return 10.0 * np.log10(np.sum((e - pred) ** 2, axis=0) / np.maximum(np.sum(e**2, axis=0), 1e-300))
 
@@ -109,9 +100,10 @@ def identify_control_path(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, ta
     n_fit = round(u.shape[0] * (1.0 - holdout))
     h = fit_fir(u[:n_fit], e[:n_fit], taps)
     arx = ARXModel.fit(u[:n_fit], e[:n_fit], na, nb)
-    fir_db = _fit_db(e[n_fit:], _fir_predict(h, u)[n_fit:])
+    path = ControlPath(fir=h)
+    fir_db = _fit_db(e[n_fit:], path.response(u)[n_fit:])
     arx_db = _fit_db(e[n_fit:], arx.simulate(u)[n_fit:])
-    return PathIdentification(path=ControlPath(fir=h), arx=arx, fir_fit_db=fir_db, arx_fit_db=arx_db, drive=u,
+    return PathIdentification(path=path, arx=arx, fir_fit_db=fir_db, arx_fit_db=arx_db, drive=u,
                               error=e, n_fit=n_fit, control_hz=loop.control_hz)
 
 

@@ -264,11 +264,17 @@ class ControlPath:
             return self.arx
         rng = np.random.default_rng(seed)
         u = rng.standard_normal((n_samples, self.n_act))
-        e = np.zeros((n_samples, self.n_err))
-        for m in range(self.n_act):
-            for l in range(self.n_err):
-                e[:, l] += np.convolve(u[:, m], self.fir[l, m])[:n_samples]
-        return ARXModel.fit(u, e, na, nb)
+        return ARXModel.fit(u, self.response(u), na, nb)
+
+    def response(self, u) -> np.ndarray:
+        """The path's output (n, L) to a drive record ``u`` (n, M) from rest: e_l = sum_m h_lm * u_m."""
+        u = check_array("u", u)
+        u = u[:, None] if u.ndim == 1 else u
+        out = np.zeros((u.shape[0], self.n_err))
+        for l in range(self.n_err):
+            for m in range(self.n_act):
+                out[:, l] += np.convolve(u[:, m], self.fir[l, m])[: u.shape[0]]
+        return out
 
     def dominant_gain(self) -> np.ndarray:
         """The (L, M) tap block of largest Frobenius norm: the sign and direction of the path's gain.

@@ -68,16 +68,6 @@ def write_transmissibility_figure(data: dict, out_path) -> Path:
     return out
 
 
-def _fir_predict(h: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """ê_l(j) = Σ_m Σ_i h[l, m, i] u_m(j - i), zero history before the record."""
-    L, M, _ = h.shape
-    out = np.zeros((u.shape[0], L))
-    for l in range(L):
-        for m in range(M):
-            out[:, l] += np.convolve(u[:, m], h[l, m])[: u.shape[0]]
-    return out
-
-
 def write_identification_figure(ident, out_path) -> Path:
     """Per error sensor: measured held-out error vs the FIR prediction (left), diagonal FIR impulse response (right).
 
@@ -100,7 +90,7 @@ def write_identification_figure(ident, out_path) -> Path:
     n_show = max(2, min(_IDENT_MAX_SAMPLES, round(_IDENT_WINDOW_S * fs)))
     a = min(int(ident.n_fit), max(n - n_show, 0))
     b = min(n, a + n_show)
-    pred = _fir_predict(h, u[:b])[a:b]  # the prediction runs from the record's start, as in the fit score
+    pred = ident.path.response(u[:b])[a:b]  # the prediction runs from the record's start, as in the fit score
     t_ms = np.arange(a, b) / fs * 1e3
     fir_db = np.ravel(ident.fir_fit_db)
     arx_db = np.ravel(ident.arx_fit_db)
