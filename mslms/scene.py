@@ -9,6 +9,7 @@ is a :class:`SceneError` naming the file, the key, the value and what is valid. 
 from __future__ import annotations
 
 import copy
+import json
 import tomllib
 import types
 import typing
@@ -232,7 +233,7 @@ class Scene:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scene (every default filled in), JSON-ready."""
-        out: dict[str, Any] = {"scene": {"name": self.name, "description": self.description, "path": self.path}}
+        out: dict[str, Any] = {"scene": {"name": self.name, "description": self.description}}
         for s in SECTIONS:
             d = asdict(getattr(self, s))
             if s == "controller":
@@ -244,9 +245,12 @@ class Scene:
 
     def with_controller(self, name: str, **params) -> Scene:
         """The same scene with another controller: the scene's parameters that it has, then ``params``."""
-        from .control import get_controller
+        from .control import CONTROLLERS
 
-        valid = {f.name for f in fields(get_controller(name).Params)} if name != "off" else set()
+        if name != "off" and name not in CONTROLLERS:
+            raise SceneError(f"{self.path or '<scene>'}: controller {name!r} is invalid; must be one of off, "
+                             f"{', '.join(CONTROLLERS)}")
+        valid = {f.name for f in fields(CONTROLLERS[name].Params)} if name != "off" else set()
         tuned = self.controller.tuning.get(name, {})
         params = {k: v for k, v in self.controller.params.items() if k in valid} | tuned | params
         ctrl = ControllerSection(name=name, structure=self.controller.structure, limit_v=self.controller.limit_v,
@@ -257,14 +261,19 @@ class Scene:
 
 
 def load_scene(path: str | Path, overrides: list[tuple[str, Any]] | None = None) -> Scene:
-    """Read and validate a scene file; ``overrides`` are (``section.key``, value) pairs."""
+    """Read and validate a scene file (TOML, or the ``scene.json`` a run saved); ``overrides`` are
+    (``section.key``, value) pairs."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
+        text = path.read_text()
+    except (FileNotFoundError, IsADirectoryError):
         raise SceneError(f"{path}: no such scene file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise SceneError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: {exc}") from None
+    if not isinstance(data, dict):
+        raise SceneError(f"{path}: a scene must be a table of sections")
     return scene_from_mapping(data, str(path), overrides)
 
 

@@ -92,8 +92,9 @@ def measure(scene: Scene, controlled: bool) -> dict:
 def transmissibility(scene: Scene, controller: str | None = None) -> dict:
     """Passive and (unless the controller is ``off``) controlled transmissibility, JSON-ready."""
     name = controller or scene.controller.name
+    controlled_scene = scene.with_controller(name)  # checks the name before any simulation
     passive = measure(scene.with_controller("off"), controlled=False)
-    active = None if name == "off" else measure(scene.with_controller(name), controlled=True)
+    active = None if name == "off" else measure(controlled_scene, controlled=True)
     keep = passive["freq_hz"] <= scene.transmissibility.fmax_hz
     paths = {}
     for label, h in passive["h"].items():

@@ -175,6 +175,7 @@ class MujocoPlant:
         A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
         C, D = np.zeros((ns, nx)), np.zeros((ns, nu))
         mujoco.mjd_transitionFD(m, self.data, eps, True, A, B, C, D)
+        mujoco.mj_forward(m, self.data)  # finite differencing leaves sensordata at a perturbed evaluation
         return A, B, C, D
 
     def actuator_ids(self, names) -> list[int]:

@@ -1,0 +1,307 @@
+"""The testbed commands of the command line (run, compare, transmissibility, identify, list): what they write,
+what they print, and their exit codes (bad input: 2 with one line on stderr; divergence: 0, or 3 with
+--strict).
+
+Most calls go through ``mslms.cli.main`` in-process (fast); two go through ``python -m mslms.cli`` to check the
+real entry point.  Runs use the bench scene with shortened windows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mslms.cli import main
+from mslms.control import CONTROLLERS
+from mslms.evaluate import summarize
+from mslms.results import SimResult
+from mslms.scene import load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = str(REPO / "scenes" / "bench_strut.toml")
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+SHORT = {"sim.off_s": 0.1, "sim.on_s": 0.2, "sim.settle_s": 0.1, "identification.duration_s": 0.3}
+
+
+def _sets(extra: dict | None = None) -> list[str]:
+    out = []
+    for k, v in {**SHORT, **(extra or {})}.items():
+        out += ["--set", f"{k}={v}"]
+    return out
+
+
+def _png(p: Path) -> bool:
+    return p.is_file() and p.read_bytes()[:8] == PNG_MAGIC
+
+
+def _no_temp_files(folder: Path) -> bool:
+    return not [p for p in folder.iterdir() if p.name.startswith(".")]
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run(
+        [sys.executable, "-m", "mslms.cli", *args], capture_output=True, text=True, cwd=REPO, env=env, timeout=120
+    )
+
+
+# ---- run -----------------------------------------------------------------------------------------------
+def test_run_writes_result_summary_scene_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["run", BENCH, "--out", str(out), "--no-progress", *_sets()])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    for name in ("result.npz", "summary.json", "scene.json"):
+        assert (out / name).is_file(), name
+    for name in ("spectra.png", "switch_on.png", "drive.png", "weights.png"):
+        assert _png(out / name), name
+    assert _no_temp_files(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scene"] == "bench_strut" and summary["controller"] == "fxlms" and summary["diverged"] is False
+    # summary.json is the summary of the saved result
+    assert summary == json.loads(json.dumps(summarize(SimResult.load(out))))
+    # scene.json is the resolved scene, overrides included
+    scene = load_scene(BENCH, list(SHORT.items()))
+    assert json.loads((out / "scene.json").read_text()) == json.loads(json.dumps(scene.to_dict()))
+    # the attenuation table is printed
+    assert "1xGM" in cap.out and "2xGM" in cap.out and "DIVERGED" not in cap.out
+
+
+def test_run_with_controller_override(tmp_path, capsys):
+    out = tmp_path / "off"
+    rc = main(["run", BENCH, "--controller", "off", "--out", str(out), "--no-progress", "--no-figures", *_sets()])
+    assert rc == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "off" and summary["diverged"] is False
+    assert not list(out.glob("*.png"))
+    r = SimResult.load(out)
+    assert not np.any(r.drive)  # control off: no drive at all
+
+
+# ---- compare -------------------------------------------------------------------------------------------
+def test_compare_writes_both_controllers(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    rc = main(["compare", BENCH, "--controllers", "off,fxlms", "--out", str(out), "--no-progress", *_sets()])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    data = json.loads((out / "compare.json").read_text())
+    assert data["scene"] == "bench_strut"
+    assert list(data["controllers"]) == ["off", "fxlms"]
+    for name, s in data["controllers"].items():
+        assert s["controller"] == name and s["diverged"] is False
+    att = {
+        n: {t["label"]: t["attenuation_db"]["foot_force:z"] for t in s["tones"]} for n, s in data["controllers"].items()
+    }
+    assert att["fxlms"]["1xGM"] >= 30.0 and att["fxlms"]["2xGM"] >= 30.0
+    # control off: the same tone in both windows (the carriers are steady; only the sidebands move)
+    assert abs(att["off"]["1xGM"]) < 1.0 and abs(att["off"]["2xGM"]) < 1.0
+    assert _png(out / "compare_spectra.png") and _png(out / "compare_tones.png")
+    assert _no_temp_files(out)
+    assert "off" in cap.out and "fxlms" in cap.out
+
+
+# ---- transmissibility ----------------------------------------------------------------------------------
+def test_transmissibility_writes_passive_and_controlled(tmp_path, capsys):
+    out = tmp_path / "tr"
+    rc = main(
+        [
+            "transmissibility",
+            BENCH,
+            "--out",
+            str(out),
+            "--no-progress",
+            *_sets({"transmissibility.duration_s": 1.0, "transmissibility.nperseg": 2048}),
+        ]
+    )
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    data = json.loads((out / "transmissibility.json").read_text())
+    f = np.asarray(data["freq_hz"])
+    assert f.size > 10 and np.all(np.diff(f) > 0) and f[-1] <= load_scene(BENCH).transmissibility.fmax_hz
+    assert data["paths"]
+    for label, p in data["paths"].items():
+        assert len(p["passive"]) == f.size and len(p["controlled"]) == f.size, label
+        assert np.all(np.isfinite(p["passive"])) and np.all(np.isfinite(p["controlled"]))
+    passive = np.asarray(data["paths"]["mesh->foot_force:z"]["passive"])
+    # the 100.7 Hz strut resonance (sqrt(k/m)/2pi of the bench) is the peak, well above 1
+    assert abs(f[np.argmax(passive)] - 100.66) < 3 * (f[1] - f[0]) and passive.max() > 5.0
+    assert data["diverged"] is False
+    assert _png(out / "transmissibility.png")
+    assert _no_temp_files(out)
+
+
+def test_transmissibility_passive_only(tmp_path, capsys):
+    out = tmp_path / "tr"
+    rc = main(
+        [
+            "transmissibility",
+            BENCH,
+            "--controller",
+            "off",
+            "--out",
+            str(out),
+            "--no-figures",
+            *_sets({"transmissibility.duration_s": 0.5, "transmissibility.nperseg": 1024}),
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    data = json.loads((out / "transmissibility.json").read_text())
+    for p in data["paths"].values():
+        assert len(p["passive"]) == len(data["freq_hz"]) and p["controlled"] is None
+
+
+# ---- identify ------------------------------------------------------------------------------------------
+def test_identify_writes_json_and_npz(tmp_path, capsys):
+    out = tmp_path / "id"
+    rc = main(["identify", BENCH, "--out", str(out), *_sets()])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    data = json.loads((out / "identification.json").read_text())
+    scene = load_scene(BENCH)
+    assert data["scene"] == "bench_strut" and data["control_hz"] == 10000.0
+    assert data["fir_taps"] == scene.identification.fir_taps
+    assert set(data["fir_fit_db"]) == {"foot_force:z"} and set(data["arx_fit_db"]) == {"foot_force:z"}
+    assert data["linearization"]["stable"] is True and data["linearization"]["max_abs_eig"] < 1.0
+    # the bench's one mode: fn = sqrt(k/m)/2pi = 100.66 Hz, zeta = c/(2 sqrt(k m)) = 0.05
+    modes = data["linearization"]["modes"]
+    assert any(abs(m["freq_hz"] - 100.66) < 0.5 and abs(m["zeta"] - 0.05) < 0.005 for m in modes), modes
+    with np.load(out / "identification.npz") as z:
+        assert z["fir"].shape == (1, 1, scene.identification.fir_taps)
+        assert np.all(np.isfinite(z["fir"]))
+        assert float(z["control_hz"]) == 10000.0 and float(z["physics_hz"]) == 20000.0
+        nx = z["A"].shape[0]
+        assert z["A"].shape == (nx, nx) and z["B"].shape[0] == nx and z["C"].shape[1] == nx
+    assert _png(out / "identification.png")
+    assert _no_temp_files(out)
+
+
+# ---- list ----------------------------------------------------------------------------------------------
+def test_list_prints_scenes_models_controllers(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for p in sorted((REPO / "scenes").glob("*.toml")):
+        assert f"scenes/{p.name}" in out
+    for p in sorted((REPO / "models").glob("*.xml")):
+        assert f"models/{p.name}" in out
+    for name in CONTROLLERS:
+        assert name in out
+
+
+def test_list_through_the_module_entry_point():
+    res = _cli("list")
+    assert res.returncode == 0, res.stderr
+    assert "scenes/bench_strut.toml" in res.stdout and "models/bench_strut.xml" in res.stdout
+    assert "fxlms" in res.stdout
+
+
+# ---- bad input -----------------------------------------------------------------------------------------
+BAD = {
+    "missing_scene": ["run", "scenes/no_such_scene.toml"],
+    "unknown_set_key": ["run", BENCH, "--set", "sim.no_such_key=1"],
+    "unknown_set_section": ["run", BENCH, "--set", "simulation.off_s=0.1"],
+    "set_without_value": ["run", BENCH, "--set", "sim.off_s"],
+    "bad_value_type": ["run", BENCH, "--set", "sim.off_s=fast"],
+    "bad_value_range": ["run", BENCH, "--set", "sim.control_divider=0"],
+    "bad_controller_param": ["run", BENCH, "--set", "controller.mu=-1"],
+    "unknown_controller": ["run", BENCH, "--controller", "bogus"],
+    "unknown_compare_controller": ["compare", BENCH, "--controllers", "off,bogus"],
+    "unknown_transmissibility_controller": ["transmissibility", BENCH, "--controller", "bogus"],
+    "identify_missing_scene": ["identify", "scenes/no_such_scene.toml"],
+    "bad_sensor_name": ["run", BENCH, "--set", 'plant.error_sensors=["nope:z"]'],
+}
+
+
+@pytest.mark.parametrize("args", BAD.values(), ids=BAD.keys())
+def test_bad_input_exits_2_with_one_line(args, tmp_path, capsys):
+    rc = main([*args, "--out", str(tmp_path / "out"), "--no-progress", "--no-figures"])
+    cap = capsys.readouterr()
+    assert rc == 2
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1, cap.err
+    assert "Traceback" not in cap.err and "Traceback" not in cap.out
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_bad_input_messages_name_the_problem(tmp_path, capsys):
+    main(["run", BENCH, "--set", "sim.no_such_key=1", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert "sim.no_such_key" in err and "off_s" in err  # names the key and the valid ones
+    main(["run", BENCH, "--controller", "bogus", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert "bogus" in err and "fxlms" in err
+    main(["run", "scenes/no_such_scene.toml", "--out", str(tmp_path)])
+    assert "no_such_scene.toml" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["run", "scenes/no_such_scene.toml"], ["run", BENCH, "--controller", "bogus"]],
+    ids=["missing_scene", "bad_controller"],
+)
+def test_bad_input_through_the_module_entry_point(args, tmp_path):
+    res = _cli(*args, "--out", str(tmp_path / "out"), "--no-progress")
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["transmissibility", BENCH, "--controller", "bogus"],
+        ["run", BENCH, "--controller", "bogus"],
+        ["compare", BENCH, "--controllers", "off,bogus"],
+    ],
+    ids=["transmissibility", "run", "compare"],
+)
+def test_bad_controller_is_rejected_before_any_simulation(args, tmp_path, capsys, monkeypatch):
+    """A wrong name must not cost a full measurement first (``compare`` validates every name up front; the
+    transmissibility command should too)."""
+    import mslms.sim
+    import mslms.transmissibility
+
+    calls = []
+
+    def spy(*a, **k):
+        calls.append(a)
+        raise AssertionError("simulated before the input was validated")
+
+    monkeypatch.setattr(mslms.transmissibility, "measure", spy)
+    monkeypatch.setattr(mslms.sim, "simulate", spy)
+    rc = main([*args, "--out", str(tmp_path / "out"), "--no-progress", "--no-figures"])
+    capsys.readouterr()
+    assert rc == 2 and not calls
+
+
+# ---- divergence ----------------------------------------------------------------------------------------
+def test_diverging_run_exits_0_and_reports_it(tmp_path, capsys):
+    out = tmp_path / "div"
+    rc = main(["run", BENCH, "--out", str(out), "--no-progress", "--no-figures", *_sets({"controller.mu": 1e-3})])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "DIVERGED" in cap.out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is True
+    assert summary["divergence"]["reason"] and summary["divergence"]["time_s"] > 0
+
+
+def test_diverging_run_exits_3_with_strict(tmp_path, capsys):
+    out = tmp_path / "div"
+    rc = main(
+        ["run", BENCH, "--strict", "--out", str(out), "--no-progress", "--no-figures", *_sets({"controller.mu": 1e-3})]
+    )
+    cap = capsys.readouterr()
+    assert rc == 3
+    assert "DIVERGED" in cap.out
+    assert json.loads((out / "summary.json").read_text())["diverged"] is True  # still written
+
+
+def test_converging_run_exits_0_with_strict(tmp_path, capsys):
+    rc = main(["run", BENCH, "--strict", "--out", str(tmp_path), "--no-progress", "--no-figures", *_sets()])
+    assert rc == 0, capsys.readouterr().err
