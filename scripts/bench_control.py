@@ -51,7 +51,7 @@ def _kwargs(name, path, mimo):
     mu = 0.002 if mimo else 0.01
     kw = {
         "lms": dict(mu=mu),
-        "nlms": dict(mu=0.5, filtered=mimo),
+        "nlms": dict(mu=0.05 if mimo else 0.5, filtered=mimo),
         "fxlms": dict(mu=mu),
         "sm-lms1": dict(mu=mu, filtered=mimo),
         "sm-lms2": dict(mu=mu, filtered=mimo),
@@ -108,7 +108,11 @@ def main():
 
             tag = "4x4x4" if mimo else "SISO"
             rows.append((name, tag, "block", _rate(_block, nb, args.seconds, ctrl, r[:nb], d[:nb], path)))
+            if ctrl.diverged:  # a stopped controller skips its arithmetic: the rate would be meaningless
+                raise SystemExit(f"{name} {tag} diverged in the benchmark ({ctrl.divergence}); fix its step size")
             rows.append((name, tag, "stream", _rate(_stream, n_stream, args.seconds, ctrl, r, d, n_stream)))
+            if ctrl.diverged:
+                raise SystemExit(f"{name} {tag} diverged in the streaming benchmark ({ctrl.divergence})")
     print(f"{'controller':<34}{'size':<7}{'form':<8}{'samples/s':>14}{'us/sample':>11}{'x baseline':>12}")
     for name, tag, form, rate in rows:
         print(f"{name:<34}{tag:<7}{form:<8}{rate:>14,.0f}{1e6 / rate:>11.3f}{rate / base:>12.1f}")
