@@ -116,6 +116,8 @@ class ClosedLoop:
         if excitation is not None and excitation.ndim == 1:
             exc = exc.start  # one channel: a scalar write per physics step
         zeros = np.zeros(M)
+        e = np.empty(L)  # reused: the controller uses the sample at once, E keeps the copy
+        subtract = np.subtract
         j = 0
         for k in range(n):
             ctrl[act] = drives[k]
@@ -132,7 +134,10 @@ class ClosedLoop:
                     filt += aa * (sd[err] - rest - filt)
             else:
                 step(m, d, nstep=div)
-            e = filt.copy() if aa else sd[err] - rest
+            if aa:
+                e[:] = filt
+            else:
+                subtract(sd[err], rest, out=e)
             if noise is not None:
                 e += noise[k]
             E[k] = e

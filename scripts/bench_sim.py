@@ -77,11 +77,16 @@ def main():
         loop.reset()
         t0 = time.perf_counter()
         loop.run(n_ticks, excitation=exc, reference=ref, controller=controller)
-        return (time.perf_counter() - t0) / (n_ticks * div)
+        dt = (time.perf_counter() - t0) / (n_ticks * div)
+        if controller is not None and controller.divergence is not None:
+            raise SystemExit(f"{controller.name} diverged in the benchmark: {controller.divergence}")
+        return dt
 
     rows.append(("loop: excitation + sampling, no controller", timed(None)))
     for name in ("fxlms", "mpsm-lms"):
         ctrl = build_controller(scene.with_controller(name), ident, ref.shape[1], plant.drive_limits)
+        ctrl.update(np.zeros(ctrl.n_err), ref[0], out=np.zeros(ctrl.n_act))  # compile/load the kernels first
+        ctrl.reset()
         rows.append((f"closed loop, 4x4 {name} (R={ref.shape[1]}, path {ident.path.n_taps} taps)", timed(ctrl)))
 
     print(f"gearbox model, physics {physics_hz:g} Hz, control {physics_hz / div:g} Hz, {args.seconds:g} s per row\n")
