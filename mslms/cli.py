@@ -177,6 +177,12 @@ def _cmd_identify(args) -> int:
     return 0
 
 
+def _cmd_view(args) -> int:
+    from .viz.app import cmd_view  # viser and the viewer load only for this command
+
+    return cmd_view(args)
+
+
 def _cmd_list(args) -> int:
     from .control import CONTROLLERS
     from .scene import REPO_ROOT
@@ -238,6 +244,16 @@ def build_parser() -> argparse.ArgumentParser:
     pi.add_argument("scene")
     _common(pi, "results/identify")
     pi.set_defaults(func=_cmd_identify)
+    pv = sub.add_parser("view", help="interactive 3D viewer in the browser (viser): live simulation or --replay")
+    pv.add_argument("scene", nargs="?", help="scene file (not needed with --replay)")
+    pv.add_argument("--controller", help="initial controller (off or a registered name)")
+    pv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
+    pv.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port); a busy port "
+                    "is an error")
+    pv.add_argument("--replay", metavar="DIR", help="play back a saved `mslms run` result instead of simulating")
+    pv.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a scene value (repeatable)")
+    pv.set_defaults(func=_cmd_view)
     pl = sub.add_parser("list", help="list scenes, models and controllers (with their parameters)")
     pl.set_defaults(func=_cmd_list)
     return p

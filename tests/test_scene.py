@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import tomllib
 from dataclasses import fields
 from pathlib import Path
 
@@ -321,7 +322,8 @@ def test_with_controller_keeps_valid_params_and_applies_tuning():
                 assert getattr(w, f.name) == getattr(s, f.name)
     # the explicit cases of the bench file
     assert s.with_controller("mpsmc").controller.params == {"lam": 10.0}  # taps, mu dropped
-    assert s.with_controller("sm-lms1").controller.params == {"taps": 2, "mu": 2e-6}  # tuning wins
+    tuned = tomllib.loads((REPO / "scenes" / "bench_strut.toml").read_text())["controller"]["tuning"]["sm-lms1"]["mu"]
+    assert s.with_controller("sm-lms1").controller.params == {"taps": 2, "mu": tuned}  # tuning wins
     assert s.with_controller("off").controller.params == {}
 
 

@@ -261,6 +261,29 @@ def cylinder_between(p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.nda
     return 0.5 * (p0 + p1), z_to_dir_quat(d), float(np.linalg.norm(d))
 
 
+def cylinders_between(p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised :func:`cylinder_between` over (n, 3) end points: centres (n, 3), wxyz (n, 4), lengths (n,)."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    d = p1 - p0
+    length = np.linalg.norm(d, axis=-1)
+    u = d / np.where(length > 0, length, 1.0)[:, None]
+    q = np.stack([1.0 + u[:, 2], -u[:, 1], u[:, 0], np.zeros(len(u))], axis=-1)
+    flip = u[:, 2] < -1.0 + 1e-12
+    q[flip] = (0.0, 1.0, 0.0, 0.0)
+    q[length == 0] = (1.0, 0.0, 0.0, 0.0)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return 0.5 * (p0 + p1), q, length
+
+
+def tendon_segments(model: mujoco.MjModel, specs: list[TendonSpec], xpos: np.ndarray, xquat: np.ndarray):
+    """All tendon segments at once: (start sites, end sites) world points, each (n_segments, 3), in the order
+    of ``specs`` and their sites."""
+    a = [s for t in specs for s in t.site_ids[:-1]]
+    b = [s for t in specs for s in t.site_ids[1:]]
+    pos, _ = site_world_poses(model, a + b, xpos, xquat)
+    return pos[: len(a)], pos[len(a) :]
+
+
 def unit_cylinder_mesh(sections: int = 24):
     import trimesh
 
@@ -344,4 +367,4 @@ def legend_html(vmin: float, vmax: float, label: str, values: dict[str, float] |
 
 
 def rgb255(rgba) -> tuple[int, int, int]:
-    return tuple(int(round(255 * float(np.clip(c, 0, 1)))) for c in rgba[:3])
+    return tuple(round(255 * float(np.clip(c, 0, 1))) for c in rgba[:3])
