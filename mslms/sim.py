@@ -127,6 +127,8 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     theta = block.shaft_angle_rad[div - 1 :: div]  # shaft angle at each sample instant
     reference = np.ascontiguousarray(tach.reference(theta))
     ctrl = build_controller(scene, ident, reference.shape[1], plant.drive_limits)
+    if ctrl is not None:
+        ctrl.warm_up()  # the kernels compile (or load) now, not inside the timed loop
 
     bar = None
     if progress:

@@ -85,8 +85,7 @@ def main():
     rows.append(("loop: excitation + sampling, no controller", timed(None)))
     for name in ("fxlms", "mpsm-lms"):
         ctrl = build_controller(scene.with_controller(name), ident, ref.shape[1], plant.drive_limits)
-        ctrl.update(np.zeros(ctrl.n_err), ref[0], out=np.zeros(ctrl.n_act))  # compile/load the kernels first
-        ctrl.reset()
+        ctrl.warm_up()
         rows.append((f"closed loop, 4x4 {name} (R={ref.shape[1]}, path {ident.path.n_taps} taps)", timed(ctrl)))
 
     print(f"gearbox model, physics {physics_hz:g} Hz, control {physics_hz / div:g} Hz, {args.seconds:g} s per row\n")

@@ -293,6 +293,12 @@ class Controller:
         K.update(self._ib, self._fb, e, r, out)
         return out
 
+    def warm_up(self) -> None:
+        """Compile (or load from the cache) the kernels with one zero tick, then :meth:`reset`: keeps the
+        first-call cost out of a timed loop."""
+        self.update(np.zeros(self.n_err), np.zeros(self.n_refs), out=np.zeros(self.n_act))
+        self.reset()
+
     def reset(self) -> None:
         """Zero weights and histories, re-arm the watchdog; parameters and design are kept."""
         for s in _STATE_SECTIONS:

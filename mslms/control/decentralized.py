@@ -28,6 +28,10 @@ class Decentralized:
         for c in self.controllers:
             c.reset()
 
+    def warm_up(self) -> None:
+        for c in self.controllers:
+            c.warm_up()
+
     def arm_watchdog(self, mean_square: float) -> None:
         for c in self.controllers:
             c.arm_watchdog(mean_square)

@@ -15,8 +15,8 @@ from numba import njit
 
 # No reference counting inside the kernels: they never allocate, and NRT's atomic incref/decref on every
 # array handed to an inlined per-sample function would cost more than the arithmetic (measured 4-40x).
-_jit = njit(cache=True, _nrt=False)
-_inline = njit(cache=True, _nrt=False, inline="always")
+_jit = njit(cache=True, _nrt=False, nogil=True)  # nogil: the viewer draws while the sim thread runs
+_inline = njit(cache=True, _nrt=False, nogil=True, inline="always")
 
 # ---- integer slots -------------------------------------------------------------------------------------
 I_M, I_R, I_T, I_L, I_LS, I_H = 0, 1, 2, 3, 4, 5  # actuators, references, taps, sensors, model taps, ref hist
