@@ -117,6 +117,11 @@ class ClosedLoop:
             exc = exc.start  # one channel: a scalar write per physics step
         zeros = np.zeros(M)
         e = np.empty(L)  # reused: the controller uses the sample at once, E keeps the copy
+        kernel = getattr(controller, "tick_kernel", None)
+        if kernel is not None:  # the compiled tick straight away: this loop's arrays are float64 of the right shape
+            fn, ib, fb = kernel()
+            if reference.dtype != np.float64 or not reference.flags.c_contiguous:
+                reference = np.ascontiguousarray(reference, dtype=np.float64)
         subtract = np.subtract
         j = 0
         for k in range(n):
@@ -141,7 +146,9 @@ class ClosedLoop:
             if noise is not None:
                 e += noise[k]
             E[k] = e
-            if controller is not None:
+            if kernel is not None:
+                fn(ib, fb, e, reference[k], drives[k + D + 1])
+            elif controller is not None:
                 controller.update(e, reference[k], out=drives[k + D + 1])
             elif probe is not None:
                 drives[k + D + 1] = probe[k]

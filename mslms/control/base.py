@@ -293,6 +293,11 @@ class Controller:
         K.update(self._ib, self._fb, e, r, out)
         return out
 
+    def tick_kernel(self):
+        """``(fn, ib, fb)`` with ``fn(ib, fb, e, r, out)`` the compiled :meth:`update` without the argument
+        checks: for a simulation loop that already passes float64 arrays of the right shapes."""
+        return K.update, self._ib, self._fb
+
     def warm_up(self) -> None:
         """Compile (or load from the cache) the kernels with one zero tick, then :meth:`reset`: keeps the
         first-call cost out of a timed loop."""
