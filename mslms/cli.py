@@ -139,14 +139,10 @@ def _cmd_transmissibility(args) -> int:
 
 def _cmd_identify(args) -> int:
     from .atomic import atomic_path, write_json
-    from .identify import linearization_check
-    from .sim import build_plant, identify_path, make_loop
+    from .sim import identify_and_linearize
 
     scene = _scene(args)
-    plant = build_plant(scene)
-    plant.settle(scene.sim.settle_s)
-    ident = identify_path(scene, make_loop(scene, plant))
-    lin = linearization_check(plant, seed=scene.sim.seed)
+    plant, ident, lin = identify_and_linearize(scene)
     out = Path(args.out)
     with atomic_path(out / "identification.npz") as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, fir=ident.path.fir, arx_a=ident.arx.a, arx_b=ident.arx.b, A=lin["A"], B=lin["B"],

@@ -149,6 +149,6 @@ def linearization_check(plant, n_steps: int = 4000, probe_v: float = 1.0, seed: 
     for k in range(n_steps):
         pred[k] = Cs @ x + Ds @ u[k]
         x = A @ x + Bu @ u[k]
-    fit = 10 * np.log10(np.sum((sim - pred) ** 2, axis=0) / np.maximum(np.sum(sim**2, axis=0), 1e-300))
+    fit = _fit_db(sim, pred)
     return {"max_abs_eig": float(np.max(np.abs(z))), "modes": modes, "fit_db": fit.tolist(), "A": A, "B": B,
             "C": C, "D": D, "simulated": sim, "predicted": pred}

@@ -22,6 +22,14 @@ import numpy as np
 from .plant import MujocoPlant
 
 
+def _lowpass(filt, tmp, x, rest, a) -> None:
+    """filt += a (x - rest - filt), in place (runs every physics step: no temporaries)."""
+    np.subtract(x, rest, out=tmp)
+    tmp -= filt
+    tmp *= a
+    filt += tmp
+
+
 @dataclass
 class LoopRecord:
     """Control-rate records of one loop segment (monitor channels every ``record_divider`` ticks)."""
@@ -66,6 +74,24 @@ class ClosedLoop:
     def control_hz(self) -> float:
         return 1.0 / (self.plant.dt * self.divider)
 
+    def _check(self, n, excitation, reference, controller, probe) -> None:
+        """Shapes first: the compiled controller tick does no bounds checks."""
+        p = self.plant
+        if excitation is not None:
+            width = 1 if excitation.ndim == 1 else excitation.shape[1]
+            if excitation.shape[0] != n * self.divider or width != len(p.excitation_names):
+                raise ValueError(f"excitation must have shape ({n * self.divider}, {len(p.excitation_names)}) "
+                                 f"(physics steps, excitation channels), got {excitation.shape}")
+        if controller is not None:
+            if (controller.n_act, controller.n_err) != (p.n_act, p.n_err):
+                raise ValueError(f"controller has M={controller.n_act}, L={controller.n_err}; the plant has "
+                                 f"M={p.n_act} actuators and L={p.n_err} error sensors")
+            if reference is None or reference.shape != (n, controller.n_refs):
+                shape = None if reference is None else reference.shape
+                raise ValueError(f"reference must have shape ({n}, {controller.n_refs}), got {shape}")
+        if probe is not None and probe.shape != (n, p.n_act):
+            raise ValueError(f"probe must have shape ({n}, {p.n_act}), got {probe.shape}")
+
     def reset(self) -> None:
         """Empty the delay line and the filter (the plant state is the caller's)."""
         self._pending = np.zeros((self.delay + 1, self.plant.n_act))  # computed, not yet applied drives
@@ -94,6 +120,7 @@ class ClosedLoop:
             Called with the number of ticks done every 1024 ticks (progress).
         """
         p = self.plant
+        self._check(n, excitation, reference, controller, probe)
         m, d = p.model, p.data
         step = mujoco.mj_step
         ctrl, sd = d.ctrl, d.sensordata
@@ -111,6 +138,7 @@ class ClosedLoop:
         P = np.empty((0 if first >= n else (n - 1 - first) // record_divider + 1, len(p.monitor_names)))
         noise = self._rng.standard_normal((n, L)) * self.noise_rms if self.noise_rms > 0 else None
         aa, filt = self._aa, self._filtered
+        tmp = np.empty(L)
         if excitation is not None and excitation.ndim == 2 and excitation.shape[1] == 1:
             excitation = excitation[:, 0]
         if excitation is not None and excitation.ndim == 1:
@@ -132,11 +160,11 @@ class ClosedLoop:
                     step(m, d)
                     j += 1
                     if aa:
-                        filt += aa * (sd[err] - rest - filt)
+                        _lowpass(filt, tmp, sd[err], rest, aa)
             elif aa:
                 for _ in range(div):
                     step(m, d)
-                    filt += aa * (sd[err] - rest - filt)
+                    _lowpass(filt, tmp, sd[err], rest, aa)
             else:
                 step(m, d, nstep=div)
             if aa:

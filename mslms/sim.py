@@ -13,11 +13,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .control import CONTROLLERS, Decentralized, make_controller
-from .identify import PathIdentification, identify_control_path
+from .identify import PathIdentification, identify_control_path, linearization_check
 from .loop import ClosedLoop
 from .plant import MujocoPlant
 from .results import SimResult
-from .scene import Scene
+from .scene import Scene, SceneError
 from .signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
 
 _WEIGHT_RECORDS_PER_S = 200  # weight snapshots per simulated second (weights are small but many)
@@ -64,6 +64,15 @@ def identify_path(scene: Scene, loop: ClosedLoop) -> PathIdentification:
                                  idn.arx_na, idn.arx_nb, idn.holdout, scene.sim.seed)
 
 
+def identify_and_linearize(scene: Scene):
+    """``mslms identify``: the nominal plant (what controllers are designed on), its identified control path
+    and its linearisation check.  Returns ``(plant, identification, linearization_check dict)``."""
+    plant = build_plant(scene, nominal=True)
+    plant.settle(scene.sim.settle_s)
+    ident = identify_path(scene, make_loop(scene, plant))
+    return plant, ident, linearization_check(plant, seed=scene.sim.seed)
+
+
 def identify_scene(scene: Scene) -> PathIdentification:
     """Identify the control path on the NOMINAL plant (mass and stiffness scales 1): controllers are designed
     on the nominal plant and run on the scene's (possibly perturbed) one."""
@@ -83,17 +92,20 @@ def build_controller(scene: Scene, ident: PathIdentification | None, n_refs: int
 
     has_filtered = "filtered" in {f.name for f in fields(cls.Params)}
 
-    def one(idn: PathIdentification, n: int):
+    def one(idn: PathIdentification):
         kw = dict(c.params, path=idn.path, limit=limit)
         if has_filtered:
             kw.setdefault("filtered", c.filtered_reference)
         if mpsmc:
             kw["model"] = idn.arx
-        return make_controller(cls.name, n_refs, n, n, **kw)
+        return make_controller(cls.name, n_refs, idn.path.n_act, idn.path.n_err, **kw)
 
     if c.structure == "decentralized":
-        return Decentralized([one(ident.diagonal(i), 1) for i in range(ident.path.n_act)])
-    return one(ident, ident.path.n_act)
+        if ident.path.n_act != ident.path.n_err:
+            raise ValueError(f"controller.structure = 'decentralized' pairs actuator m with sensor m and needs as "
+                             f"many of each, got {ident.path.n_act} actuators and {ident.path.n_err} sensors")
+        return Decentralized([one(ident.diagonal(i)) for i in range(ident.path.n_act)])
+    return one(ident)
 
 
 @dataclass
@@ -117,10 +129,14 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     loop = make_loop(scene, plant)
     ident = identification
     if ident is None and scene.controller.name != "off":
-        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, loop)
+        # a loop of its own: the probe must not draw from the run's sensor-noise stream
+        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, make_loop(scene, plant))
     gen = build_excitation(scene, physics_hz, s.seed)
     tach = build_tachometer(scene)
     n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
+    if n_off < 2 or n_on < 2:
+        raise SceneError(f"{scene.path or scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = {s.on_s:g} must each "
+                         f"span at least 2 control samples (1 / {control_hz:g} Hz each)")
     n = n_off + n_on
     block = gen.next(n * div)
     excitation = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])

@@ -53,7 +53,7 @@ def measure(scene: Scene, controlled: bool) -> dict:
     force = _broadband(scene, n * div, physics_hz, control_hz, scene.sim.seed)
     ctrl, reference = None, None
     if controlled:
-        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, loop)
+        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, make_loop(scene, plant))
         block = build_excitation(scene, physics_hz, scene.sim.seed).next(n * div)
         force = force + block.force_n
         reference = build_tachometer(scene).reference(block.shaft_angle_rad[div - 1 :: div])

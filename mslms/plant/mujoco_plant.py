@@ -151,15 +151,6 @@ class MujocoPlant:
         """Dynamic part of the monitor sensors (P,)."""
         return self.data.sensordata[self._mon] - self._mon_rest
 
-    def set_drive(self, v) -> None:
-        self.data.ctrl[self._act] = v
-
-    def set_excitation(self, force_n: float) -> None:
-        self.data.ctrl[self._exc] = force_n * self.excitation_gains
-
-    def step(self, n: int = 1) -> None:
-        mujoco.mj_step(self.model, self.data, nstep=n)
-
     # ---- linearisation -------------------------------------------------------------------------------
     def linearize(self, eps: float = 1e-6):
         """Discrete linearisation about the current state (``mjd_transitionFD``, centred differences).

@@ -423,7 +423,7 @@ class LiveSim:
 
         def rms(ring, cols=None):
             cols = slice(None) if cols is None else cols
-            k = ring.buf[:, cols].shape[1]
+            k = ring.buf.shape[1] if cols == slice(None) else len(cols)
             return np.sqrt(np.mean(ring.last(nrms)[:, cols] ** 2, axis=0)) if ring.filled else np.zeros(k)
 
         lc = self.load_cells
