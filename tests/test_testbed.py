@@ -28,7 +28,7 @@ from mslms.identify import fit_fir, linearization_check
 from mslms.loop import ClosedLoop
 from mslms.plant import MujocoPlant, PlantError
 from mslms.results import SimResult
-from mslms.scene import load_scene
+from mslms.scene import SceneError, load_scene
 from mslms.sim import (
     build_controller,
     build_excitation,
@@ -482,3 +482,17 @@ def test_bench_passive_transmissibility_equals_closed_form():
     kpk = np.argmax(np.abs(h[band]))
     assert abs(f[band][kpk] - fn) < 3 * (f[1] - f[0])
     assert not out["diverged"]
+
+
+def test_multichannel_controller_with_more_sensors_than_actuators():
+    """L != M: one strut, two error sensors (load cell and mass accelerometer), filtered-x LMS."""
+    scene = bench(("plant.error_sensors", ["foot_force:z", "mass_acc:z"]), ("controller.mu", 1e-7))
+    r = simulate(scene)
+    assert r.error.shape[1] == 2 and r.drive.shape[1] == 1
+    assert np.all(np.isfinite(r.error)) and np.all(np.isfinite(r.drive))
+    assert r.controller_info["n_err"] == 2 and r.controller_info["n_act"] == 1
+
+
+def test_windows_shorter_than_two_control_samples_are_a_scene_error():
+    with pytest.raises(SceneError, match="off_s"):
+        simulate(bench(("sim.off_s", 1e-5)))
