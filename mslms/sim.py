@@ -31,8 +31,14 @@ def build_plant(scene: Scene, nominal: bool = False) -> MujocoPlant:
                        stiffness_scale=1.0 if nominal else p.stiffness_scale)
 
 
-def perturbed(scene: Scene) -> bool:
-    return scene.plant.mass_scale != 1.0 or scene.plant.stiffness_scale != 1.0
+def at_ticks(x: np.ndarray, divider: int) -> np.ndarray:
+    """The physics-rate record ``x`` at each control-sample instant (the end of every tick)."""
+    return x[divider - 1 :: divider]
+
+
+def tick_reference(scene: Scene, shaft_angle_rad: np.ndarray, divider: int) -> np.ndarray:
+    """Tachometer references (n_ticks, R) from a physics-rate shaft angle, sampled at the control instants."""
+    return np.ascontiguousarray(build_tachometer(scene).reference(at_ticks(shaft_angle_rad, divider)))
 
 
 def build_excitation(scene: Scene, fs_hz: float, seed: int) -> GearMeshGenerator:
@@ -129,8 +135,7 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     loop = make_loop(scene, plant)
     ident = identification
     if ident is None and scene.controller.name != "off":
-        # a loop of its own: the probe must not draw from the run's sensor-noise stream
-        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, make_loop(scene, plant))
+        ident = identify_scene(scene)
     gen = build_excitation(scene, physics_hz, s.seed)
     tach = build_tachometer(scene)
     n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
@@ -140,8 +145,7 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     n = n_off + n_on
     block = gen.next(n * div)
     excitation = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
-    theta = block.shaft_angle_rad[div - 1 :: div]  # shaft angle at each sample instant
-    reference = np.ascontiguousarray(tach.reference(theta))
+    reference = tick_reference(scene, block.shaft_angle_rad, div)
     ctrl = build_controller(scene, ident, reference.shape[1], plant.drive_limits)
     if ctrl is not None:
         ctrl.warm_up()  # the kernels compile (or load) now, not inside the timed loop
@@ -187,8 +191,8 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
         monitor=cat("monitor"),
         record_divider=s.record_divider,
         reference=reference,
-        excitation_n=block.force_n[div - 1 :: div].copy(),
-        shaft_hz=block.shaft_hz[div - 1 :: div].copy(),
+        excitation_n=at_ticks(block.force_n, div).copy(),
+        shaft_hz=at_ticks(block.shaft_hz, div).copy(),
         weights=np.array(weights) if weights else np.zeros((0, 0, 0, 0)),
         weight_index=np.array(w_index, dtype=np.int64),
         divergence_index=None if divergence is None else n_off + divergence.index,

@@ -16,16 +16,7 @@ from scipy import signal as sps
 
 from .metrics import h1_frf
 from .scene import Scene
-from .sim import (
-    build_controller,
-    build_excitation,
-    build_plant,
-    build_tachometer,
-    identify_path,
-    identify_scene,
-    make_loop,
-    perturbed,
-)
+from .sim import at_ticks, build_controller, build_excitation, build_plant, identify_scene, make_loop, tick_reference
 
 _CONVERGE_S = 1.0
 
@@ -53,15 +44,15 @@ def measure(scene: Scene, controlled: bool) -> dict:
     force = _broadband(scene, n * div, physics_hz, control_hz, scene.sim.seed)
     ctrl, reference = None, None
     if controlled:
-        ident = identify_scene(scene) if perturbed(scene) else identify_path(scene, make_loop(scene, plant))
+        ident = identify_scene(scene)
         block = build_excitation(scene, physics_hz, scene.sim.seed).next(n * div)
         force = force + block.force_n
-        reference = build_tachometer(scene).reference(block.shaft_angle_rad[div - 1 :: div])
+        reference = tick_reference(scene, block.shaft_angle_rad, div)
         ctrl = build_controller(scene, ident, reference.shape[1], plant.drive_limits)
     excitation = np.ascontiguousarray(force[:, None] * plant.excitation_gains[None, :])
     loop.reset()
     rec = loop.run(n, excitation=excitation, reference=reference, controller=ctrl)
-    x = force[div - 1 :: div][n_conv:]
+    x = at_ticks(force, div)[n_conv:]
     sl = slice(n_conv, n)
     out: dict = {"h": {}, "coherence": {}, "unit": {}}
     forces = [i for i, s in enumerate(plant.monitor_names) if "force" in s]

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from mslms.scene import load_scene
-from mslms.sim import build_controller, build_excitation, build_plant, build_tachometer, identify_path, make_loop
+from mslms.sim import build_controller, build_excitation, build_plant, identify_path, make_loop, tick_reference
 
 SCENE = "scenes/gearbox_mesh.toml"
 
@@ -70,7 +70,7 @@ def main():
     gen = build_excitation(scene, physics_hz, 0)
     block = gen.next(n_ticks * div)
     exc = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
-    ref = np.ascontiguousarray(build_tachometer(scene).reference(block.shaft_angle_rad[div - 1 :: div]))
+    ref = tick_reference(scene, block.shaft_angle_rad, div)
 
     def timed(controller):
         plant.set_state(state)

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..metrics import tone_amplitudes
 from ..scene import Scene, SceneError
+from ..sim import at_ticks
 
 SPECTRUM_N = 2048  # control samples per spectrum / tone estimate (0.2 s at 10 kHz)
 RMS_WINDOW_S = 0.05  # sliding RMS window of strut loads and foot accelerations
@@ -391,7 +392,7 @@ class LiveSim:
         block = self.gen.next(n * div)
         g = self.plant.excitation_gains
         exc = block.force_n * g[0] if g.size == 1 else np.ascontiguousarray(block.force_n[:, None] * g[None, :])
-        theta = block.shaft_angle_rad[div - 1 :: div]
+        theta = at_ticks(block.shaft_angle_rad, div)
         ref = np.ascontiguousarray(self.tach.reference(theta))
         ctrl = self.ctrl if self.enabled else None
         rec = self.loop.run(n, excitation=exc, reference=ref, controller=ctrl)
