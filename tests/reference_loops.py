@@ -16,7 +16,13 @@ output(r_k)
     y_F,m = sum_{q,j} w_{m,q,j} u_{q,k-j};
     sm-lms2 feedback:  y_fb = -gain * clip((Gamma s_prev) / epsilon, -1, 1), Gamma = G0^T / max|G0|;
     MPSMC feedback:    d_hat = E - A E_old - B U (eq. 27), dU = -(Kz [E; U] + Kd d_hat) (eq. 24),
-                       y_fb = U + dU, then E_old <- E;
+                       y_fb = (1 - input_leak) U + dU, then E_old <- E;
+    with predictor "ar" the first L entries of d_hat (one per sensor) feed an AR(p) predictor per sensor
+    (coefficients c_l start at [1, 0, ...], the hold): one NLMS step c_l += mu_p eps h_l / (1e-12 + |h_l|^2)
+    on the error eps of its one-step prediction c_l . h_l of d_hat_l, then d_hat_l is pushed into the
+    history h_l and the recursion is iterated N times for d_j .. d_{j+N-1}, and
+    dU = -(Kz [E; U] + Kp d->) with Kp = e1^T (H^T H + lam I)^-1 H^T L (I_N kron Dhat) (first L rows of
+    each step);
     y = y_F + y_fb, clipped to the limits (saturated actuators flagged);
     MPSMC stores U <- y_fb, or for a saturated actuator the input really applied, clip(y - y_F, lo, hi).
 
@@ -96,6 +102,10 @@ class ReferenceController:
         epsilon: float = 1.0,
         direction=None,
         mpsmc=None,
+        predictor: str = "hold",
+        predictor_order: int = 1,
+        predictor_mu: float = 0.0,
+        input_leak: float = 0.0,
         limits=None,
         weight_limit: float = 1e8,
         drive_limit: float = 1e12,
@@ -135,6 +145,15 @@ class ReferenceController:
             self.E = np.zeros(n)
             self.E_old = np.zeros(n)
             self.U = np.zeros(n_act)
+            self.keep = 1.0 - input_leak
+            self.predictor = predictor
+            if predictor == "ar":
+                self.Kp = np.asarray(mpsmc["Kp"], float)  # (M, N * L), columns (step, sensor)
+                self.N = self.Kp.shape[1] // n_err
+                self.pc = np.zeros((n_err, predictor_order))
+                self.pc[:, 0] = 1.0
+                self.ph = np.zeros((n_err, predictor_order))
+                self.pmu = predictor_mu
         self.k = 0
         self.div_index = None
         self.div_why = None
@@ -191,8 +210,22 @@ class ReferenceController:
         elif self.fb == "mpsmc":
             d_hat = self.E - self.A @ self.E_old - self.B @ self.U  # eq. 27
             z = np.concatenate([self.E, self.U])  # Z_j = [E_j; U_{j-1}]
-            du = -(self.Kz @ z + self.Kd @ d_hat)  # eq. 24
-            y_fb = self.U + du
+            if self.predictor == "ar":
+                seq = np.zeros((self.N, self.L))
+                for l in range(self.L):
+                    h = self.ph[l]
+                    eps = d_hat[l] - self.pc[l] @ h
+                    self.pc[l] = self.pc[l] + self.pmu * eps * h / (1e-12 + h @ h)
+                    self.ph[l] = np.r_[d_hat[l], h[:-1]]
+                    past = list(self.ph[l])  # newest first
+                    for i in range(self.N):
+                        x = float(self.pc[l] @ np.array(past[: self.pc.shape[1]]))
+                        seq[i, l] = x
+                        past.insert(0, x)
+                du = -(self.Kz @ z + self.Kp @ seq.ravel())
+            else:
+                du = -(self.Kz @ z + self.Kd @ d_hat)  # eq. 24
+            y_fb = self.keep * self.U + du
             self.E_old = self.E.copy()
         y = y_ff + y_fb
         self.sat = np.zeros(M, dtype=bool)
@@ -319,6 +352,16 @@ def make_reference(
     if fb == "mpsmc":
         if not isinstance(design, dict):
             design = {k: getattr(design, k) for k in ("A", "B", "Kz", "Kd", "n_error_lags")}
+        keep = 1.0 - params.get("input_leak", 0.0)
+        if params.get("predictor", "hold") == "ar":
+            design = dict(
+                design,
+                Kp=eq24_prediction_gains(
+                    design["A"], design["B"], n_err, params["alpha"], params["horizon"], params["lam"], keep
+                ),
+            )
+            kw.update(predictor="ar", predictor_order=params["predictor_order"], predictor_mu=params["predictor_mu"])
+        kw["input_leak"] = 1.0 - keep
         kw["mpsmc"] = design
     if limit is not None:
         kw["limits"] = (-abs(limit), abs(limit)) if np.isscalar(limit) else tuple(limit)
@@ -399,8 +442,9 @@ def arx_error_state(a, b, min_error_lags: int = 2):
     return A, B, nae
 
 
-def eq24_matrices(A, B, n_err: int, alpha: float, N: int):
-    """Ahat, Bhat, Dhat (eq. 17-18), G (eq. 19), P, H, L (eq. 22) by their definitions."""
+def eq24_matrices(A, B, n_err: int, alpha: float, N: int, keep: float = 1.0):
+    """Ahat, Bhat, Dhat (eq. 17-18), G (eq. 19), P, H, L (eq. 22) by their definitions; ``keep`` = 1 - the
+    input leak (U_j = keep U_{j-1} + dU_j; 1 in the paper)."""
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n, M = B.shape
@@ -408,8 +452,8 @@ def eq24_matrices(A, B, n_err: int, alpha: float, N: int):
     nz = n + M
     Ahat = np.zeros((nz, nz))
     Ahat[:n, :n] = A
-    Ahat[:n, n:] = B
-    Ahat[n:, n:] = np.eye(M)
+    Ahat[:n, n:] = keep * B
+    Ahat[n:, n:] = keep * np.eye(M)
     Bhat = np.zeros((nz, M))
     Bhat[:n] = B
     Bhat[n:] = np.eye(M)
@@ -453,3 +497,16 @@ def eq24_delta_u(A, B, n_err: int, alpha: float, N: int, lam_rel: float, Z, d):
     rhs = P @ np.asarray(Z, float) + Lm @ (Dblk @ d_future)
     full = -inv @ H.T @ rhs
     return full[:M]  # e1^T picks ΔU_k
+
+
+def eq24_prediction_gains(A, B, n_err: int, alpha: float, N: int, lam_rel: float, keep: float = 1.0):
+    """Eq. 24's rows for a predicted disturbance sequence d-> = (d_j, ..., d_{j+N-1}), dense inverse, only the
+    first ``n_err`` rows of each d (the sensors' rows): (M, N * n_err), columns ordered (step, sensor)."""
+    mats = eq24_matrices(A, B, n_err, alpha, N, keep)
+    H, Lm, Dhat = mats["H"], mats["L"], mats["Dhat"]
+    n, M = np.asarray(B).shape
+    HtH = H.T @ H
+    lam = lam_rel * np.trace(HtH) / (N * M)
+    rows = (np.linalg.inv(HtH + lam * np.eye(N * M)) @ H.T)[:M] @ Lm @ np.kron(np.eye(N), Dhat)  # (M, N n)
+    cols = [i * n + l for i in range(N) for l in range(n_err)]
+    return rows[:, cols]

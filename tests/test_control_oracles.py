@@ -139,6 +139,36 @@ CASES = [
         True,
     ),
     (
+        "mpsmc-ar-siso",
+        "mpsmc",
+        1,
+        1,
+        1,
+        dict(alpha=2.0, horizon=5, lam=0.5, predictor="ar", predictor_order=3, predictor_mu=0.3),
+        False,
+        True,
+    ),
+    (
+        "mpsmlms-ar-mimo",
+        "mpsm-lms",
+        2,
+        2,
+        2,
+        dict(
+            taps=3,
+            mu=0.005,
+            alpha=2.0,
+            horizon=4,
+            lam=1.0,
+            predictor="ar",
+            predictor_order=4,
+            predictor_mu=0.2,
+            input_leak=0.01,
+        ),
+        False,
+        True,
+    ),
+    (
         "mpsmlms-filtered",
         "mpsm-lms",
         2,
@@ -172,7 +202,9 @@ def setup_case(case, limit=None):
     path = mc.ControlPath(fir=plant) if uses_path else None
     design = None
     if uses_model:
-        design = mc.design_mpsmc(model, params["alpha"], params["horizon"], params["lam"])
+        design = mc.design_mpsmc(
+            model, params["alpha"], params["horizon"], params["lam"], params.get("input_leak", 0.0)
+        )
 
     def make_lib():
         kw = dict(params)

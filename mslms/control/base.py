@@ -23,9 +23,14 @@ from .paths import ARXModel, ControlPath
 from .validation import check_array, check_float, check_int
 
 
-def pfield(default, *, low=None, high=None, low_open=False, high_open=False, doc: str = "", unit: str = ""):
-    """A controller parameter with its valid range, for validation and for GUIs/CLI overrides."""
+def pfield(
+    default, *, low=None, high=None, low_open=False, high_open=False, choices=None, doc: str = "", unit: str = ""
+):
+    """A controller parameter with its valid range (numbers) or its valid ``choices`` (strings), for
+    validation and for GUIs/CLI overrides."""
     meta = dict(low=low, high=high, low_open=low_open, high_open=high_open, doc=doc, unit=unit)
+    if choices is not None:
+        meta["choices"] = tuple(choices)
     return field(default=default, metadata=meta)
 
 
@@ -46,6 +51,10 @@ class Params:
                 v = check_int(f.name, v, low=1 if low is None else low, high=md.get("high"))
             elif isinstance(f.default, float):
                 v = check_float(f.name, v, md.get("low"), md.get("high"), md.get("low_open"), md.get("high_open"))
+            elif isinstance(f.default, str):
+                choices = md.get("choices", ())
+                if not isinstance(v, str) or (choices and v not in choices):
+                    raise ValueError(f"{f.name} must be one of {', '.join(map(repr, choices))}, got {v!r}")
             object.__setattr__(self, f.name, v)
         self.check()
 
@@ -117,6 +126,7 @@ _STATE_SECTIONS = (
     K.S_EOLD,
     K.S_U,
     K.S_DH,
+    K.S_PX,
 )
 
 
@@ -203,7 +213,10 @@ class Controller:
         Ls = self.path.n_taps if self.filtered else 1
         H = T + Ls - 1 if T else 0
         design = self._design()
+        self._design_arrays = design
         n = design[K.S_A].shape[0] if K.S_A in design else 0
+        kp = design.get(K.S_KP)  # (M, N, L) gains of a predicted disturbance sequence, when predicting
+        n_hor, order = (kp.shape[1], design[K.S_PC].shape[1]) if kp is not None else (0, 0)
         nae = getattr(self, "_n_error_lags", 0)
         sizes = {
             K.S_PAR: K.N_PAR,
@@ -226,6 +239,9 @@ class Controller:
             K.S_A: n * n,
             K.S_B: n * M,
             K.S_DH: n,
+            K.S_KP: M * n_hor * L,
+            K.S_PC: L * order,
+            K.S_PX: L * (n_hor + order),
         }
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         for s in range(K.N_SECTIONS):
@@ -237,6 +253,8 @@ class Controller:
         ib[K.I_FF], ib[K.I_FILT], ib[K.I_FB] = self.ff_rule, int(self.filtered), self.fb_law
         ib[K.I_N], ib[K.I_NAE] = n, nae
         ib[K.I_HAS_LIM] = int(self.limits is not None)
+        ib[K.I_PRED] = getattr(self, "_predictor_kind", K.PRED_HOLD) if kp is not None else K.PRED_HOLD
+        ib[K.I_PORD], ib[K.I_HOR] = order, n_hor
         ib[K.I_NREFMAX] = self.watchdog.window
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
         par = self._section(K.S_PAR)
@@ -246,6 +264,9 @@ class Controller:
         par[K.P_GAIN] = getattr(p, "gain", 0.0)
         par[K.P_EPS] = getattr(p, "epsilon", 1.0)
         par[K.P_DELTA] = getattr(p, "delta", 0.0)
+        par[K.P_PMU] = getattr(p, "predictor_mu", 0.0)
+        par[K.P_UKEEP] = 1.0 - getattr(p, "input_leak", 0.0)
+        par[K.P_PDELTA] = getattr(self, "_predictor_delta", 0.0)
         par[K.P_LO], par[K.P_HI] = self.limits if self.limits is not None else (-math.inf, math.inf)
         wd = self.watchdog
         par[K.P_WLIM], par[K.P_GROWTH2] = wd.weight_limit, 10.0 ** (wd.growth_db / 10.0)
@@ -308,6 +329,8 @@ class Controller:
         """Zero weights and histories, re-arm the watchdog; parameters and design are kept."""
         for s in _STATE_SECTIONS:
             self._section(s)[:] = 0.0
+        if K.S_PC in self._design_arrays:  # an adaptive predictor restarts from its designed coefficients
+            self._section(K.S_PC)[:] = np.ravel(self._design_arrays[K.S_PC])
         par = self._section(K.S_PAR)
         par[K.P_MSF] = par[K.P_MSREF] = 0.0
         for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF):

@@ -24,13 +24,16 @@ I_FF, I_FILT, I_FB = 6, 7, 8  # feedforward rule, filtered-x flag, feedback law
 I_N, I_NAE, I_HAS_LIM = 9, 10, 11  # MPSMC error-state size, its error lags, output limits on
 I_DIV, I_DIVK, I_DIVWHY = 12, 13, 14  # divergence flag, sample index, reason code
 I_K, I_NREF, I_NREFMAX = 15, 16, 17  # samples adapted, samples in the watchdog's reference window
-I_OFF = 20  # offsets of the float sections start here
-N_INT = I_OFF + 24
+I_PRED, I_PORD, I_HOR = 18, 19, 20  # MPSMC disturbance predictor: kind, order p, horizon N
+I_OFF = 24  # offsets of the float sections start here
 
 # feedforward rules
 FF_NONE, FF_LMS, FF_NLMS, FF_SMLMS1 = 0, 1, 2, 3
 # feedback laws
 FB_NONE, FB_SMC, FB_MPSMC = 0, 1, 2
+# MPSMC disturbance predictors over the horizon: eq. 26's hold, an AR predictor adapted online by NLMS,
+# a fixed linear predictor (coefficients set at design time)
+PRED_HOLD, PRED_AR, PRED_FIXED = 0, 1, 2
 
 # ---- float sections ------------------------------------------------------------------------------------
 (
@@ -54,14 +57,20 @@ FB_NONE, FB_SMC, FB_MPSMC = 0, 1, 2
     S_A,
     S_B,
     S_DH,
-) = range(20)
-N_SECTIONS = 20
+    S_KP,
+    S_PC,
+    S_PX,
+) = range(23)
+N_SECTIONS = 23
+N_INT = I_OFF + N_SECTIONS + 1
 
 # ---- parameter slots inside S_PAR ----------------------------------------------------------------------
 P_MU, P_LEAK, P_ALPHA, P_GAIN, P_EPS, P_DELTA = 0, 1, 2, 3, 4, 5
 P_LO, P_HI, P_WLIM, P_GROWTH2, P_FASTC, P_DRVLIM = 6, 7, 8, 9, 10, 11
 P_MSF, P_MSREF = 12, 13  # watchdog state: fast mean-square error, reference level
-N_PAR = 16
+P_PMU, P_PDELTA = 14, 15  # predictor: NLMS step, regularisation of its normalisation
+P_UKEEP = 16  # MPSMC: U_j = ukeep U_{j-1} + dU_j (1 - input leak)
+N_PAR = 18
 
 # ---- divergence reasons --------------------------------------------------------------------------------
 DIV_REASONS = {
@@ -87,6 +96,8 @@ def _unpack(ib, fb):
     lf = L if ib[I_FILT] != 0 else 0
     mg = M if ib[I_FB] == FB_SMC else 0
     mk = M if n > 0 else 0
+    pl = L if ib[I_PRED] != PRED_HOLD else 0
+    N, p = ib[I_HOR], ib[I_PORD]
     return (
         _sec(ib, fb, S_PAR),
         _sec(ib, fb, S_W).reshape((M, R, T)),
@@ -108,6 +119,9 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_A).reshape((n, n)),
         _sec(ib, fb, S_B).reshape((n, M)),
         _sec(ib, fb, S_DH),
+        _sec(ib, fb, S_KP).reshape((M if pl else 0, N if pl else 0, pl)),
+        _sec(ib, fb, S_PC).reshape((pl, p if pl else 0)),
+        _sec(ib, fb, S_PX).reshape((pl, N + p if pl else 0)),
     )
 
 
@@ -154,6 +168,48 @@ def _diverge(ib, st, why):
     y = st[6]
     for m in range(y.shape[0]):
         y[m] = 0.0
+
+
+@_inline
+def _predict(kind, pc, px, dh, mu, delta):
+    """Predict each sensor's lumped disturbance over the horizon from its own past (multispectral lines
+    obey a linear recurrence, which a hold does not follow).
+
+    ``px[l]`` (N + p) holds, newest first from index N, the last p estimates d_{j-2}, d_{j-3}, ...;
+    ``dh[l]`` is the new one, d_{j-1} (eq. 27).  With ``kind == PRED_AR`` the coefficients ``pc[l]`` (p)
+    first take one NLMS step on the error of the one-step prediction they made of d_{j-1}.  Then d_{j-1}
+    is pushed and the recurrence d̂_{k+1} = sum_i pc[l, i] d_{k-i} is iterated N times into px[l, N-1]
+    (= d̂_j) down to px[l, 0] (= d̂_{j+N-1}).
+    """
+    L, p = pc.shape
+    N = px.shape[1] - p
+    for l in range(L):
+        v = dh[l]
+        if kind == PRED_AR:
+            acc = 0.0
+            pw = 0.0
+            for k in range(p):
+                h = px[l, N + k]
+                acc += pc[l, k] * h
+                pw += h * h
+            g = mu * (v - acc) / (delta + pw)
+            for k in range(p):
+                pc[l, k] += g * px[l, N + k]
+        for k in range(N + p - 1, N, -1):
+            px[l, k] = px[l, k - 1]
+        px[l, N] = v
+        for i in range(N - 1, -1, -1):
+            acc = 0.0
+            for k in range(p):
+                acc += pc[l, k] * px[l, i + 1 + k]
+            px[l, i] = acc
+
+
+@_jit
+def predict_horizon(kind, pc, px, d, mu, delta):
+    """Streaming form of :func:`_predict` for tests and tools: feed one new estimate ``d`` (L,); the
+    predictions over the horizon are ``px[:, N-1::-1]`` afterwards."""
+    _predict(kind, pc, px, d, mu, delta)
 
 
 @_inline
@@ -210,6 +266,7 @@ def _output(cfg, ib, st, r, t, y_out):
             yfb[m] = -gain * x
     elif fbl == FB_MPSMC:
         E, Eold, U, Kz, Kd, A, B, dh = st[12], st[13], st[14], st[15], st[16], st[17], st[18], st[19]
+        ukeep = par[P_UKEEP]
         # eq. 27: lumped disturbance of the last step, d_{j-1} = E_j - A E_{j-1} - B U_{j-1}
         for i in range(n):
             acc = E[i]
@@ -218,14 +275,30 @@ def _output(cfg, ib, st, r, t, y_out):
             for c in range(M):
                 acc -= B[i, c] * U[c]
             dh[i] = acc
-        # eq. 24 with the gain rows precomputed: dU = -(Kz Z + Kd d), Z = [E; U_prev]
-        for m in range(M):
-            acc = 0.0
-            for c in range(n):
-                acc += Kz[m, c] * E[c] + Kd[m, c] * dh[c]
-            for c in range(M):
-                acc += Kz[m, n + c] * U[c]
-            yfb[m] = U[m] - acc
+        if ib[I_PRED] == PRED_HOLD:
+            # eq. 24 with the gain rows precomputed: dU = -(Kz Z + Kd d), Z = [E; U_prev]
+            for m in range(M):
+                acc = 0.0
+                for c in range(n):
+                    acc += Kz[m, c] * E[c] + Kd[m, c] * dh[c]
+                for c in range(M):
+                    acc += Kz[m, n + c] * U[c]
+                yfb[m] = ukeep * U[m] - acc
+        else:
+            Kp, px = st[20], st[22]
+            _predict(ib[I_PRED], st[21], px, dh, par[P_PMU], par[P_PDELTA])
+            # eq. 24 with a predicted disturbance sequence: dU = -(Kz Z + Kp d->), d-> = (d_j .. d_{j+N-1})
+            N = Kp.shape[1]
+            for m in range(M):
+                acc = 0.0
+                for c in range(n):
+                    acc += Kz[m, c] * E[c]
+                for c in range(M):
+                    acc += Kz[m, n + c] * U[c]
+                for i in range(N):
+                    for l in range(L):
+                        acc += Kp[m, i, l] * px[l, N - 1 - i]
+                yfb[m] = ukeep * U[m] - acc
         for i in range(n):
             Eold[i] = E[i]
     else:

@@ -52,7 +52,11 @@ class MPSMCDesign:
     lam_abs : float
         The absolute λ used.
     Kz, Kd : ndarray, shapes (M, nz), (M, n)
-        Precomputed gain rows of eq. 24.
+        Precomputed gain rows of eq. 24 (Kd for the held disturbance estimate of eq. 26).
+    Kp : ndarray, shape (M, N, L)
+        Gain rows of eq. 24 for a predicted disturbance sequence: ``Kp[:, i, l]`` multiplies the
+        prediction of sensor l's lumped disturbance i steps ahead (d_{j+i}); summed over i it is the
+        first L columns of Kd.
     n_error_lags : int
     """
 
@@ -68,16 +72,22 @@ class MPSMCDesign:
     lam_abs: float
     Kz: np.ndarray
     Kd: np.ndarray
+    Kp: np.ndarray
     n_error_lags: int
 
 
-def design_mpsmc(model: ARXModel, alpha: float, horizon: int, lam: float) -> MPSMCDesign:
-    """Build eq. 17-22 and the eq. 24 gain rows for ``model`` (see the module docstring)."""
+def design_mpsmc(model: ARXModel, alpha: float, horizon: int, lam: float, input_leak: float = 0.0) -> MPSMCDesign:
+    """Build eq. 17-22 and the eq. 24 gain rows for ``model`` (see the module docstring).
+
+    ``input_leak`` κ makes the input recursion U_j = (1 - κ) U_{j-1} + ΔU_j (κ = 0: eq. 17-18); the
+    augmented model carries it, so the design stays exact.
+    """
     A, B, nae = model.error_state_space(min_error_lags=2)
     n, M = B.shape
     L, N = model.n_err, horizon
     nz = n + M
-    Ahat = np.block([[A, B], [np.zeros((M, n)), np.eye(M)]])
+    keep = 1.0 - input_leak
+    Ahat = np.block([[A, keep * B], [np.zeros((M, n)), keep * np.eye(M)]])
     Bhat = np.vstack([B, np.eye(M)])
     Dhat = np.vstack([np.eye(n), np.zeros((M, n))])
     G = np.zeros((L, nz))
@@ -106,6 +116,9 @@ def design_mpsmc(model: ARXModel, alpha: float, horizon: int, lam: float) -> MPS
         raise ValueError(f"lam={lam:g} leaves HᵀH + λI singular for this model and horizon={N}; use lam > 0")
     gain = np.linalg.solve(reg, H.T)[:M]  # e₁ᵀ (HᵀH + λI)⁻¹ Hᵀ, first M rows
     Ld = Lmat @ np.kron(np.ones((N, 1)), Dhat)  # L (1_N ⊗ D̂): the held disturbance estimate
+    # L (I_N ⊗ D̂) keeps one block per horizon step; only the first L rows of the input-output error state
+    # carry a disturbance (the other rows are exact shifts), so only those columns are kept
+    Lp = (Lmat @ np.kron(np.eye(N), Dhat)).reshape(N * L, N, n)[:, :, :L]
     return MPSMCDesign(
         A=A,
         B=B,
@@ -119,6 +132,7 @@ def design_mpsmc(model: ARXModel, alpha: float, horizon: int, lam: float) -> MPS
         lam_abs=lam_abs,
         Kz=gain @ P,
         Kd=gain @ Ld,
+        Kp=np.einsum("mr,ril->mil", gain, Lp),
         n_error_lags=nae,
     )
 
@@ -130,10 +144,23 @@ class MPSMCParams(Params):
     lam: float = pfield(0.1, low=0.0, doc="input-change weight λ relative to trace(HᵀH)/(N M)")
     na: int = pfield(4, low=0, doc="ARX error lags when the model is fitted from the path")
     nb: int = pfield(4, low=1, doc="ARX input lags when the model is fitted from the path")
+    input_leak: float = pfield(
+        0.0, low=0.0, high=1.0, high_open=True, doc="leak of the feedback input, U_j = (1 - leak) U_{j-1} + dU_j"
+    )
+    predictor: str = pfield(
+        "hold",
+        choices=("hold", "ar"),
+        doc="disturbance over the horizon: 'hold' = eq. 26 (the paper), 'ar' = online AR linear predictor",
+    )
+    predictor_order: int = pfield(12, low=1, doc="AR predictor order p per error sensor (2 per spectral line)")
+    predictor_mu: float = pfield(
+        0.1, low=0.0, high=2.0, low_open=True, high_open=True, doc="NLMS step of the AR predictor"
+    )
 
 
 class _MPSMCBase(Controller):
     fb_law = K.FB_MPSMC
+    _predictor_delta = 1e-12  # NLMS regularisation: negligible against any disturbance above ~1e-5 units
 
     def _design(self):
         p = self.params
@@ -152,10 +179,16 @@ class _MPSMCBase(Controller):
                 f"model has shape (L={model.n_err}, M={model.n_act}), controller has (L={self.n_err}, M={self.n_act})"
             )
         self.model = model
-        self.design = design_mpsmc(model, p.alpha, p.horizon, p.lam)
+        self.design = design_mpsmc(model, p.alpha, p.horizon, p.lam, p.input_leak)
         self._n_error_lags = self.design.n_error_lags
         d = self.design
-        return {K.S_A: d.A, K.S_B: d.B, K.S_KZ: d.Kz, K.S_KD: d.Kd}
+        arrays = {K.S_A: d.A, K.S_B: d.B, K.S_KZ: d.Kz, K.S_KD: d.Kd}
+        if p.predictor == "ar":
+            self._predictor_kind = K.PRED_AR
+            pc = np.zeros((self.n_err, p.predictor_order))
+            pc[:, 0] = 1.0  # start from the hold: a constant disturbance is never adapted away from it
+            arrays |= {K.S_KP: d.Kp, K.S_PC: pc}
+        return arrays
 
 
 @register

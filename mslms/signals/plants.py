@@ -31,9 +31,16 @@ def first_order_lag_delay(bandwidth_hz: float, delay_samples: int, fs_hz: float,
     """Discrete path z^-delay * gain (1 - p) / (1 - p z^-1), p = exp(-2 pi f_c / fs): an amplifier with
     bandwidth ``bandwidth_hz`` after ``delay_samples`` of computation/conversion delay.
 
-    Returns ``(b, a)`` in powers of z^-1.
+    ``bandwidth_hz = inf`` means no amplifier (p = 0): the path is ``gain z^-delay``, and with
+    ``delay_samples = 0`` a drive acts on the error of the same sample.
+
+    Returns ``(b, a)`` in powers of z^-1; ``a = [1]`` when there is no amplifier.
     """
+    if not bandwidth_hz > 0.0:  # also NaN; 0 Hz would be a path that passes nothing
+        raise ValueError(f"bandwidth_hz must be > 0 (inf = no amplifier), got {bandwidth_hz!r}")
+    if isinstance(delay_samples, bool) or not isinstance(delay_samples, (int, np.integer)) or delay_samples < 0:
+        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
     p = float(np.exp(-2.0 * np.pi * bandwidth_hz / fs_hz))
     b = np.zeros(delay_samples + 1)
     b[delay_samples] = gain * (1.0 - p)
-    return b, np.array([1.0, -p])
+    return b, (np.array([1.0]) if p == 0.0 else np.array([1.0, -p]))
