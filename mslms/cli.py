@@ -1,4 +1,4 @@
-"""Command line: ``mslms paper | list``.
+"""Command line: ``mslms run | compare | transmissibility | identify | design | view | paper | list``.
 
 Thin: parse, call the library, print, choose the exit code.  Bad input exits 2 with one line on stderr.
 """
@@ -173,6 +173,28 @@ def _cmd_identify(args) -> int:
     return 0
 
 
+def _cmd_design(args) -> int:
+    from .atomic import write_json
+    from .design import check_mpsmc, design_scene
+
+    scene = _scene(args)
+    check_mpsmc(args.controller or scene.controller.name)  # before the identification: a bad name fails fast
+    report = design_scene(scene, args.controller, auto_lam=args.auto_lam)
+    if args.auto_lam:
+        print(f"auto lam: {report.lam:g} (smallest of 1e-3 .. 1e6, 4 per decade, with a stable loop and "
+              f"modulus margin >= 0.5 on the identified {report.model.upper()} model)")
+    out = Path(args.out)
+    write_json(out / "design.json", report.to_dict())
+    figures = []
+    if not args.no_figures:
+        from .plots.design_figures import write_design_figure
+
+        figures = [write_design_figure(report, out / "design.png")]
+    print(report.table())
+    print(f"\nwrote {out / 'design.json'} and {len(figures)} figure(s) in {out}")
+    return 0
+
+
 def _cmd_view(args) -> int:
     from .viz.app import cmd_view  # viser and the viewer load only for this command
 
@@ -240,6 +262,16 @@ def build_parser() -> argparse.ArgumentParser:
     pi.add_argument("scene")
     _common(pi, "results/identify")
     pi.set_defaults(func=_cmd_identify)
+    pd = sub.add_parser("design", help="predict the MPSMC feedback loop: stability, sensitivity, change per line")
+    pd.add_argument("scene")
+    pd.add_argument("--controller", help="mpsmc or mpsm-lms (default: the scene's controller)")
+    pd.add_argument("--auto-lam", action="store_true",
+                    help="use the smallest lam with a stable loop and modulus margin >= 0.5 (printed)")
+    pd.add_argument("--out", default="results/design", help="output folder (default: results/design)")
+    pd.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a scene value, e.g. --set controller.lam=100 (repeatable)")
+    pd.add_argument("--no-figures", action="store_true", help="skip the PNG figure")
+    pd.set_defaults(func=_cmd_design)
     pv = sub.add_parser("view", help="interactive 3D viewer in the browser (viser): live simulation or --replay")
     pv.add_argument("scene", nargs="?", help="scene file (not needed with --replay)")
     pv.add_argument("--controller", help="initial controller (off or a registered name)")

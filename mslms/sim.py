@@ -7,6 +7,7 @@ together (through :class:`mslms.loop.ClosedLoop`); everything it records goes in
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, fields
 
@@ -114,6 +115,16 @@ def build_controller(scene: Scene, ident: PathIdentification | None, n_refs: int
     return one(ident)
 
 
+def _warn_unstable_feedback(ctrl, ident: PathIdentification | None) -> None:
+    """One line on stderr when MPSMC feedback is predicted unstable on the identified model (poles only: cheap);
+    the run goes on."""
+    from .design import unstable_feedback_warning
+
+    msg = unstable_feedback_warning(ctrl, ident)
+    if msg:
+        print(f"mslms: {msg}", file=sys.stderr)
+
+
 @dataclass
 class _Progress:
     bar: object = None
@@ -148,6 +159,7 @@ def simulate(scene: Scene, progress: bool = False, identification: PathIdentific
     reference = tick_reference(scene, block.shaft_angle_rad, div)
     ctrl = build_controller(scene, ident, reference.shape[1], plant.drive_limits)
     if ctrl is not None:
+        _warn_unstable_feedback(ctrl, ident)
         ctrl.warm_up()  # the kernels compile (or load) now, not inside the timed loop
 
     bar = None

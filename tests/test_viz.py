@@ -382,3 +382,22 @@ def test_browser_renders_scene_and_gui(tmp_path, scene, ident):
     assert img.std(axis=(0, 1)).max() > 5.0, "canvas is blank"
     assert "controller" in body and "exaggeration" in body and "shaft speed" in body
     assert shot.exists() and shot.stat().st_size > 10_000
+
+
+def test_choice_parameters_are_dropdowns_and_switch_the_predictor(scene, ident):
+    from mslms.viz.app import start_view
+
+    with start_view(scene=scene, identification=ident, port=0) as h:
+        h.viewer.controller.value = "mpsm-lms"
+        h.viewer._on_controller(None)
+        handles = {hd.label: hd for hd in h.viewer._param_handles}
+        assert tuple(handles["predictor"].options) == ("hold", "ar")
+        assert handles["predictor"].value == "hold"
+        h.source.command("param", ("predictor", "ar"))
+        deadline = time.time() + 10
+        while time.time() < deadline:
+            ctrl = h.source.ctrl
+            if ctrl is not None and ctrl.name == "mpsm-lms" and ctrl.params.predictor == "ar":
+                break
+            time.sleep(0.05)
+        assert h.source.ctrl.params.predictor == "ar", h.source.message

@@ -225,6 +225,9 @@ class Viewer:
         hint = (s.get("doc") or "") + (f" [{s['unit']}]" if s.get("unit") else "")
         if isinstance(s["default"], bool):
             h = gui.add_checkbox(pname, bool(value), hint=hint or None, disabled=not live)
+        elif isinstance(s["default"], str) and s.get("choices"):
+            h = gui.add_dropdown(pname, tuple(s["choices"]), initial_value=str(value), hint=hint or None,
+                                 disabled=not live)
         elif isinstance(s["default"], int):
             low = s.get("low") if s.get("low") is not None else 1
             high = s.get("high") if s.get("high") is not None else 10**6

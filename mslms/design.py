@@ -1,0 +1,271 @@
+"""``mslms design``: the MPSMC feedback loop of a scene, analysed before anything runs.
+
+The control path is identified on the nominal plant exactly as a run does (:func:`mslms.sim.identify_scene`),
+the scene's controller is built as a run builds it (:func:`mslms.sim.build_controller`), and its unconstrained
+feedback law (:mod:`mslms.control.loop_analysis`) is closed around the identified models: closed-loop
+poles, sensitivity over 0 .. Nyquist and modulus margin, and the predicted change of every excitation line
+at every error sensor for the scene's own control-off disturbance (a short control-off run of the scene's
+plant, the very window a run's attenuation is measured against).
+
+Only the feedback is predicted: the feedforward of ``mpsm-lms`` acts on the referenced lines as well,
+which the table marks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .control import CONTROLLERS, ControlPath
+from .control import kernels as K
+from .control import loop_analysis as la
+from .metrics import tone_phasors
+from .scene import Scene
+from .sim import build_controller, build_excitation, build_plant, build_tachometer, identify_scene, make_loop
+
+#: the identified model the prediction is made on: the ARX model MPSMC is designed on.  Measured on
+#: gearbox_mesh and bench_strut it predicts every line within 0.5 dB where the loop is stable, while the FIR
+#: (64 / 512 taps, truncated before the lightly damped modes die out) misses by up to 15 dB and calls
+#: stable loops unstable (docs/loop-design.md)
+PREDICTION_MODEL = "arx"
+
+
+def mpsmc_controllers() -> list[str]:
+    """Registered controllers whose feedback law is MPSMC."""
+    return [name for name, cls in CONTROLLERS.items() if cls.fb_law == K.FB_MPSMC]
+
+
+def check_mpsmc(name: str) -> None:
+    """Raise ValueError (one line) unless ``name`` is a registered controller with MPSMC feedback."""
+    have = mpsmc_controllers()
+    if name not in have:
+        raise ValueError(f"controller {name!r} has no MPSMC feedback to analyse; controllers with MPSMC feedback: "
+                         f"{', '.join(have)}")
+
+
+@dataclass(frozen=True, eq=False)
+class LineDisturbance:
+    """Control-off phasors of the excitation lines at the error sensors.
+
+    Attributes
+    ----------
+    labels : list of str
+    orders : ndarray, shape (n_lines,)
+        Shaft orders of the lines.
+    freqs_hz : ndarray, shape (n_lines,)
+        At the mean shaft speed of the window.
+    phasor : ndarray of complex, shape (n_lines, L)
+        Sensor units, peak.
+    """
+
+    labels: list[str]
+    orders: np.ndarray
+    freqs_hz: np.ndarray
+    phasor: np.ndarray
+
+
+def control_off_lines(scene: Scene) -> LineDisturbance:
+    """The control-off line phasors of the scene's plant over the window a run's attenuation uses.
+
+    A run's baseline is the second half of its control-off window, which starts right after settling;
+    this repeats that window (same plant, excitation and seed) without the control-on part.
+    """
+    s = scene.sim
+    plant = build_plant(scene)
+    physics_hz = 1.0 / plant.dt
+    div = s.control_divider
+    control_hz = physics_hz / div
+    plant.settle(s.settle_s)
+    loop = make_loop(scene, plant)
+    gen = build_excitation(scene, physics_hz, s.seed)
+    n_off = round(s.off_s * control_hz)
+    block = gen.next(n_off * div)
+    excitation = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
+    loop.reset()
+    rec = loop.run(n_off, excitation=excitation)
+    half = slice(n_off - n_off // 2, n_off)
+    shaft = float(np.mean(block.shaft_hz[div - 1 :: div][half]))
+    nominal = scene.excitation.shaft_hz
+    lines = [(ln.label, ln.freq_hz / nominal) for ln in gen.lines() if 0 < ln.freq_hz / nominal * shaft
+             < 0.5 * control_hz]
+    orders = np.array([o for _, o in lines])
+    freqs = orders * shaft
+    n = exact_window(n_off // 2, control_hz / shaft)
+    phasor, _ = tone_phasors(rec.error[n_off - n :], freqs, control_hz, fundamental_hz=shaft)
+    return LineDisturbance(labels=[lb for lb, _ in lines], orders=orders, freqs_hz=freqs, phasor=phasor)
+
+
+def exact_window(n: int, period_samples: float, tol: float = 1e-6) -> int:
+    """The longest window <= ``n`` samples holding an exact (to ``tol`` samples) number of periods, else ``n``.
+
+    A window a fraction of a sample off whole periods leaks every line into every other one by up to
+    π / (2 N) of its amplitude (:mod:`mslms.metrics.tones`); the weak second-order sidebands sit 1e-4 below
+    the mesh tone, so their phasors need the exact window (e.g. 2000 samples = 6 revolutions at 30 Hz and
+    10 kHz, where 7 revolutions are 2333.3 samples).
+    """
+    for m in range(int(n // period_samples), 0, -1):
+        w = m * period_samples
+        if abs(w - round(w)) < tol:
+            return round(w)
+    return n
+
+
+@dataclass(frozen=True, eq=False)
+class DesignReport:
+    """What :func:`design_scene` finds (``to_dict`` is ``design.json``)."""
+
+    scene: str
+    controller: str
+    lam: float
+    auto_lam: bool
+    params: dict
+    control_hz: float
+    error_names: list[str]
+    model: str  # the model the prediction (table, figure) is made on
+    analyses: dict[str, la.LoopAnalysis]  # "arx", "fir"
+    lines: LineDisturbance
+    change_db: dict[str, np.ndarray]  # per model: (n_lines, L)
+    referenced: np.ndarray  # (n_lines,) bool: the feedforward of mpsm-lms acts there too
+    auto_tried: list | None = None
+
+    @property
+    def analysis(self) -> la.LoopAnalysis:
+        return self.analyses[self.model]
+
+    def to_dict(self) -> dict:
+        def loop(a: la.LoopAnalysis) -> dict:
+            if not np.isfinite(a.spectral_radius):  # poles not computed
+                return {"modulus_margin": round(a.modulus_margin, 6),
+                        "max_sensitivity_db": round(float(np.max(a.sigma_max_db)), 3)}
+            return {"stable": bool(a.stable), "spectral_radius": round(a.spectral_radius, 8),
+                    "dc_poles": [round(float(abs(z)), 9) for z in a.dc_poles],
+                    "modulus_margin": round(a.modulus_margin, 6),
+                    "max_sensitivity_db": round(float(np.max(a.sigma_max_db)), 3)}
+
+        a = self.analysis
+        return {
+            "scene": self.scene, "controller": self.controller, "lam": self.lam, "auto_lam": self.auto_lam,
+            "params": self.params, "control_hz": self.control_hz, "prediction_model": self.model,
+            "loop": {name: loop(x) for name, x in self.analyses.items()},
+            "lines": [{"label": lb, "order": round(float(o), 6), "freq_hz": round(float(f), 4),
+                       "referenced": bool(r),
+                       "control_off_amplitude": {s: _num(abs(self.lines.phasor[i, j]), 8)
+                                                 for j, s in enumerate(self.error_names)},
+                       "predicted_change_db": {m: {s: _num(self.change_db[m][i, j])
+                                                   for j, s in enumerate(self.error_names)} for m in self.change_db}}
+                      for i, (lb, o, f, r) in enumerate(zip(self.lines.labels, self.lines.orders,
+                                                            self.lines.freqs_hz, self.referenced, strict=True))],
+            "sensitivity": {"freq_hz": np.round(a.freqs_hz, 4).tolist(),
+                            "per_sensor_db": {s: np.round(a.sensitivity_db[:, j], 3).tolist()
+                                              for j, s in enumerate(self.error_names)},
+                            "sigma_max_db": np.round(a.sigma_max_db, 3).tolist()},
+            "lambda_search": None if self.auto_tried is None else [
+                {"lam": t[0], "spectral_radius": round(t[1], 6), "modulus_margin": round(t[2], 6)}
+                for t in self.auto_tried],
+        }
+
+    def table(self) -> str:
+        a = self.analysis
+        head = f"{'line':<12}{'f, Hz':>9}" + "".join(f"{s:>13}" for s in self.error_names)
+        state = "stable" if a.stable else "UNSTABLE"
+        other = [f"on the {m.upper()} model: modulus margin {x.modulus_margin:.4f}"
+                 + (f", spectral radius {x.spectral_radius:.6f}" if np.isfinite(x.spectral_radius) else "")
+                 for m, x in self.analyses.items() if m != self.model]
+        dc = (f" (+ {a.dc_poles.size} marginal pole(s) at z = 1: the ΔU integrator on a path without DC gain)"
+              if a.dc_poles.size else "")
+        out = [f"{self.scene}: {self.controller} feedback, lam = {self.lam:g}{' (auto)' if self.auto_lam else ''}",
+               f"predicted on the identified {self.model.upper()} model: {state}, spectral radius "
+               f"{a.spectral_radius:.6f}{dc}, modulus margin {a.modulus_margin:.4f} "
+               f"(max |S| {np.max(a.sigma_max_db):.1f} dB)",
+               *([f"  [{'; '.join(other)}]"] if other else []),
+               "predicted change of each line, dB (negative = lower; * = referenced, the feedforward acts too)",
+               head]
+        ch = self.change_db[self.model]
+        for i, lb in enumerate(self.lines.labels):
+            mark = "*" if self.referenced[i] else ""
+            cells = "".join(f"{_fmt(v):>13}" for v in ch[i])
+            out.append(f"{lb + mark:<12}{self.lines.freqs_hz[i]:>9.1f}{cells}")
+        return "\n".join(out)
+
+
+def _num(x, digits: int = 4) -> float | None:
+    x = float(x)
+    return round(x, digits) if np.isfinite(x) else None
+
+
+def _fmt(v) -> str:
+    return "n/a" if not np.isfinite(v) else f"{v:+.1f}"
+
+
+def _models(ident) -> dict:
+    return {"arx": ident.arx, "fir": ControlPath(fir=ident.path.fir)}
+
+
+def design_scene(scene: Scene, controller: str | None = None, auto_lam: bool = False,
+                 n_freq: int = 2049) -> DesignReport:
+    """Analyse the MPSMC feedback loop of ``scene`` (its controller, or ``controller``).
+
+    Parameters
+    ----------
+    scene : Scene
+    controller : str, optional
+        ``mpsmc`` or ``mpsm-lms`` (any registered controller with MPSMC feedback).
+    auto_lam : bool
+        Replace the scene's ``lam`` by :func:`mslms.control.loop_analysis.auto_lambda` on the prediction model.
+    n_freq : int
+        Sensitivity grid points over 0 .. Nyquist.
+    """
+    name = controller or scene.controller.name
+    check_mpsmc(name)
+    if name != scene.controller.name:
+        scene = scene.with_controller(name)
+    ident = identify_scene(scene)
+    models = _models(ident)
+    fs = ident.control_hz
+    tried = None
+    if auto_lam:
+        scene, tried = _auto_lam_scene(scene, name, ident, models[PREDICTION_MODEL], fs)
+    tach = build_tachometer(scene)
+    ctrl = build_controller(scene, ident, tach.n_ref, None)  # no drive limits: the unconstrained law
+    fb = la.controller_feedback(ctrl)
+    # the FIR's poles would cost an eigenvalue problem of its length (seconds for 512 taps): its
+    # sensitivity, margin and line predictions are kept for comparison, its stability is not computed
+    analyses = {m: la.analyse_loop(models[m], fb, fs, n_freq, poles=m == PREDICTION_MODEL) for m in ("arx", "fir")}
+    lines = control_off_lines(scene)
+    change = {m: a.predicted_change_db(lines.freqs_hz, lines.phasor) for m, a in analyses.items()}
+    ref_orders = np.array(tach.orders)
+    referenced = np.array([CONTROLLERS[name].ff_rule != K.FF_NONE and bool(np.any(np.isclose(o, ref_orders)))
+                           for o in lines.orders], dtype=bool)
+    params = ctrl.controllers[0].params if hasattr(ctrl, "controllers") else ctrl.params
+    return DesignReport(scene=scene.name, controller=name, lam=float(params.lam), auto_lam=auto_lam,
+                        params=asdict(params), control_hz=fs, error_names=list(scene.plant.error_sensors),
+                        model=PREDICTION_MODEL, analyses=analyses, lines=lines, change_db=change,
+                        referenced=referenced, auto_tried=tried)
+
+
+def _auto_lam_scene(scene: Scene, name: str, ident, plant_model, fs: float):
+    """The scene with ``lam`` set by :func:`auto_lambda` (multichannel design on the identified ARX model)."""
+    if scene.controller.structure != "multichannel":
+        raise ValueError("--auto-lam supports controller.structure = 'multichannel' only")
+    p = CONTROLLERS[name].Params(**{k: v for k, v in scene.controller.params.items()
+                                    if k in {s["name"] for s in CONTROLLERS[name].Params.specs()}})
+    if getattr(p, "predictor", "hold") != "hold":
+        coefficients = np.zeros((ident.path.n_err, p.predictor_order))
+        coefficients[:, 0] = 1.0  # the adaptive predictor's start
+    else:
+        coefficients = None
+    pick = la.auto_lambda(ident.arx, p.alpha, p.horizon, fs, plant=plant_model, coefficients=coefficients)
+    return scene.with_controller(name, lam=pick.lam), pick.tried
+
+
+def unstable_feedback_warning(ctrl, ident) -> str | None:
+    """One line when ``ctrl`` has MPSMC feedback whose loop on the identified model is unstable, else None."""
+    if ctrl is None or ident is None or not la.has_mpsmc_feedback(ctrl):
+        return None
+    rho = la.spectral_radius(_models(ident)[PREDICTION_MODEL], la.controller_feedback(ctrl))
+    if rho < 1.0:
+        return None
+    first = ctrl.controllers[0] if hasattr(ctrl, "controllers") else ctrl
+    return (f"warning: {first.name} feedback with lam={first.params.lam:g} is predicted UNSTABLE on the identified "
+            f"control path (closed-loop spectral radius {rho:.4f} >= 1); try `mslms design SCENE --auto-lam`")
