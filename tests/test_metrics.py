@@ -348,3 +348,16 @@ def test_metrics_import_no_mujoco_matplotlib_viser():
     code = "import sys, mslms.metrics; print(sorted({'mujoco', 'matplotlib', 'viser'} & set(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_exact_whole_period_window_preferred_to_a_longer_rounded_one():
+    """30 Hz at 10 kHz: 7 periods are 2333.3 samples (rounded: leaks), 6 are exactly 2000 (orthogonal)."""
+    fs, f0 = 10000.0, 30.0
+    freqs = np.array([900.0, 930.0, 960.0])
+    amps, phases = np.array([1e-4, 1.0, 3e-5]), np.array([0.2, -0.4, 1.3])
+    x = tones(np.arange(2400) / fs, freqs, amps, phases)
+    amp, win = mm.tone_amplitudes(x, freqs, fs, fundamental_hz=f0, return_window=True)
+    assert int(win[0]) == 2000
+    np.testing.assert_allclose(amp[:, 0], amps, rtol=1e-7)
+    # no exact window within half the longest: the rounded longest is kept (f0 = 23.7 Hz)
+    assert int(mm.tone_window(5000, [237.0], fs, 23.7)[0]) == round(11 * fs / 23.7)

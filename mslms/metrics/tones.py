@@ -23,9 +23,12 @@ to the tone's own negative-frequency image and to other lines:
   D(f' - f), up to about fs / (π N |f' - f|) of its amplitude (a large mesh tone swamps a small sideband
   next to it; the tests show it).
 
+With ``fundamental_hz``, when some m with m fs / f0 an integer gives a window at least half as long as the
+longest, the longest such exact window is used instead (see :func:`_whole_periods`).
+
 Residual error
 --------------
-N is rounded to the nearest sample, so when m fs / f0 is not an integer the window is off a whole number
+Otherwise N is rounded to the nearest sample, so when m fs / f0 is not an integer the window is off a whole number
 of periods by at most half a sample.  With
 
     D(Δ) = |sin(π N Δ / fs)| / (N |sin(π Δ / fs)|)
@@ -99,12 +102,29 @@ def _check_freqs(freqs_hz: Any, fs_hz: float) -> np.ndarray:
     return freqs
 
 
-def _whole_periods(n: int, period_samples: float) -> int:
-    """Longest N <= n with N = round(m * period_samples) for an integer m >= 1 (0 if none)."""
+#: a window of m periods counts as exact when m * period is this close to an integer number of samples
+EXACT_TOL = 1e-9
+
+
+def _whole_periods(n: int, period_samples: float, prefer_exact: bool = False) -> int:
+    """Longest N <= n with N = round(m * period_samples) for an integer m >= 1 (0 if none).
+
+    With ``prefer_exact``, a window of m periods that is an exact number of samples (m * period an integer,
+    e.g. 6 revolutions of a 30 Hz shaft at 10 kHz = 2000 samples) is preferred to a longer one that is not
+    (7 revolutions = 2333.3 -> 2333): the rounding leaks a strong mesh tone into weak sidebands by ~1/N of
+    its amplitude, while the exact window is orthogonal to every line.  It is preferred when it is at least
+    half as long.
+    """
     m = math.floor((n + 0.5) / period_samples)
     while m >= 1 and math.floor(m * period_samples + 0.5) > n:
         m -= 1
-    return math.floor(m * period_samples + 0.5) if m >= 1 else 0
+    if m < 1:
+        return 0
+    for k in range(m, (m + 1) // 2 - 1, -1) if prefer_exact else ():
+        x = k * period_samples
+        if k >= 1 and abs(x - round(x)) <= EXACT_TOL * max(1.0, x):
+            return round(x)
+    return math.floor(m * period_samples + 0.5)
 
 
 def _check_fundamental(fundamental_hz: Any, freqs: np.ndarray, fs_hz: float) -> float | None:
@@ -125,7 +145,7 @@ def _check_fundamental(fundamental_hz: Any, freqs: np.ndarray, fs_hz: float) -> 
 def _window(n: int, freqs: np.ndarray, fs_hz: float, f0: float | None, record: str) -> np.ndarray:
     """Window lengths for validated inputs; ``record`` names the record in the too-short error."""
     if f0 is not None:
-        w = _whole_periods(n, fs_hz / f0)
+        w = _whole_periods(n, fs_hz / f0, prefer_exact=True)
         if w == 0:
             raise ValueError(
                 f"{record} must hold at least one period of fundamental_hz={f0:g} ({fs_hz / f0:.6g} samples), "
