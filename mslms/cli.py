@@ -34,8 +34,8 @@ def parse_override(text: str) -> tuple[str, object]:
 
 
 def _cmd_paper(args) -> int:
-    from .atomic import write_json
-    from .paper import PaperConfig, reproduce
+    from .core.atomic import write_json
+    from .paper.reproduction import PaperConfig, reproduce
     from .plots.paper_figures import write_paper_figures
 
     overrides = dict(parse_override(s) for s in args.set)
@@ -51,11 +51,25 @@ def _cmd_paper(args) -> int:
     return 0
 
 
-def _scene(args, controller: str | None = None):
-    from .scene import load_scene
+#: keys of [controller] that are not the algorithm's own parameters
+_CONTROLLER_SECTION_KEYS = {"name", "structure", "limit_v", "filtered_reference", "tuning"}
 
-    scene = load_scene(args.scene, [parse_override(s) for s in args.set])
-    return scene if controller is None else scene.with_controller(controller)
+
+def _scene(args, controller: str | None = None):
+    """The scene with the ``--set`` overrides; with ``controller`` (``--controller``), switched to it, and the
+    ``controller.KEY`` overrides of algorithm parameters apply to that controller, not to the scene's."""
+    from .testbed.scene import load_scene
+
+    overrides = [parse_override(s) for s in args.set]
+    if controller is None:
+        return load_scene(args.scene, overrides)
+
+    def own(key: str) -> bool:
+        section, _, name = key.partition(".")
+        return section == "controller" and name not in _CONTROLLER_SECTION_KEYS and "." not in name
+
+    scene = load_scene(args.scene, [(k, v) for k, v in overrides if not own(k)])
+    return scene.with_controller(controller, **{k.partition(".")[2]: v for k, v in overrides if own(k)})
 
 
 def _finish(summary: dict, args) -> int:
@@ -65,12 +79,12 @@ def _finish(summary: dict, args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .atomic import write_json
-    from .evaluate import summarize, tone_table
-    from .sim import simulate
+    from .core.atomic import write_json
+    from .testbed.evaluate import summarize, tone_table
+    from .testbed.testbed import Testbed
 
     scene = _scene(args, args.controller)
-    result = simulate(scene, progress=not args.no_progress)
+    result = Testbed(scene).run(progress=not args.no_progress)
     out = Path(args.out)
     result.save(out)
     summary = summarize(result)
@@ -86,22 +100,23 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .atomic import write_json
-    from .evaluate import compare_table, summarize
-    from .sim import identify_scene, simulate
+    from .core.atomic import write_json
+    from .testbed.evaluate import compare_table, summarize
+    from .testbed.testbed import Testbed
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
-    base = _scene(args)
-    scenes = {name: base.with_controller(name) for name in names}  # validates every name first
-    ident = identify_scene(base) if any(n != "off" for n in names) else None  # one path model for all
+    base = Testbed(_scene(args))
+    testbeds = {name: base.with_controller(name) for name in names}  # validates every name first
+    if any(n != "off" for n in names):
+        base.identification  # noqa: B018  (identified once, on the nominal plant: one path model for all)
     results, summaries = {}, {}
-    for name, scene in scenes.items():
-        results[name] = simulate(scene, progress=not args.no_progress, identification=ident)
+    for name, tb in testbeds.items():
+        results[name] = tb.run(progress=not args.no_progress)
         summaries[name] = summarize(results[name])
     out = Path(args.out)
-    write_json(out / "compare.json", {"scene": base.name, "controllers": summaries})
+    write_json(out / "compare.json", {"scene": base.scene.name, "controllers": summaries})
     figures = []
     if not args.no_figures:
         from .plots.compare_figures import write_compare_figures
@@ -113,10 +128,10 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_transmissibility(args) -> int:
-    from .atomic import write_json
-    from .transmissibility import transmissibility
+    from .core.atomic import write_json
+    from .testbed.transmissibility import transmissibility
 
-    scene = _scene(args)
+    scene = _scene(args, args.controller)
     data = transmissibility(scene, args.controller)
     out = Path(args.out)
     write_json(out / "transmissibility.json", data)
@@ -138,11 +153,11 @@ def _cmd_transmissibility(args) -> int:
 
 
 def _cmd_identify(args) -> int:
-    from .atomic import atomic_path, write_json
-    from .sim import identify_and_linearize
+    from .core.atomic import atomic_path, write_json
+    from .testbed.testbed import Testbed
 
     scene = _scene(args)
-    plant, ident, lin = identify_and_linearize(scene)
+    plant, ident, lin = Testbed(scene).identify_and_linearize()
     out = Path(args.out)
     with atomic_path(out / "identification.npz") as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, fir=ident.path.fir, arx_a=ident.arx.a, arx_b=ident.arx.b, A=lin["A"], B=lin["B"],
@@ -174,12 +189,14 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_design(args) -> int:
-    from .atomic import write_json
-    from .design import check_mpsmc, design_scene
+    from .core.atomic import write_json
+    from .testbed.design import check_mpsmc, design_scene
 
-    scene = _scene(args)
-    check_mpsmc(args.controller or scene.controller.name)  # before the identification: a bad name fails fast
-    report = design_scene(scene, args.controller, auto_lam=args.auto_lam)
+    if args.controller:
+        check_mpsmc(args.controller)  # before anything is loaded or identified: a bad name fails fast
+    scene = _scene(args, args.controller)
+    check_mpsmc(scene.controller.name)
+    report = design_scene(scene, auto_lam=args.auto_lam)
     if args.auto_lam:
         print(f"auto lam: {report.lam:g} (smallest of 1e-3 .. 1e6, 4 per decade, with a stable loop and "
               f"modulus margin >= 0.5 on the identified {report.model.upper()} model)")
@@ -196,14 +213,24 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_view(args) -> int:
-    from .viz.app import cmd_view  # viser and the viewer load only for this command
+    from .viz.app import PortInUseError, run_view  # viser and the viewer load only for this command
 
-    return cmd_view(args)
+    if args.scene is None and args.replay is None:
+        raise UsageError("view needs a SCENE or --replay DIR")
+    if args.port < 0 or args.port > 65535:
+        raise UsageError(f"--port {args.port}: must be 0..65535")
+    if args.replay is not None and not Path(args.replay).exists():
+        raise UsageError(f"--replay {args.replay}: no such folder")
+    try:
+        return run_view(args.scene, controller=args.controller, host=args.host, port=args.port, replay=args.replay,
+                        overrides=[parse_override(s) for s in args.set])
+    except PortInUseError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _cmd_list(args) -> int:
     from .control import CONTROLLERS
-    from .scene import REPO_ROOT
+    from .testbed.scene import REPO_ROOT
 
     print("scenes:")
     for p in sorted((REPO_ROOT / "scenes").glob("*.toml")):

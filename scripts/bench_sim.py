@@ -16,10 +16,9 @@ import sys
 import time
 
 import mujoco
-import numpy as np
 
-from mslms.scene import load_scene
-from mslms.sim import build_controller, build_excitation, build_plant, identify_path, make_loop, tick_reference
+from mslms.testbed.scene import load_scene
+from mslms.testbed.testbed import Testbed
 
 SCENE = "scenes/gearbox_mesh.toml"
 
@@ -28,7 +27,7 @@ def _long_run(seconds: float) -> dict:
     """Child process: one simulate() of ``seconds`` on-window with MPSM-LMS; report peak RSS and timing."""
     import resource
 
-    from mslms.sim import simulate
+    from mslms.testbed.testbed import simulate
 
     scene = load_scene(SCENE, [("sim.on_s", seconds), ("sim.off_s", 0.5)]).with_controller("mpsm-lms")
     t = time.perf_counter()
@@ -49,8 +48,8 @@ def main():
         return
 
     scene = load_scene(SCENE)
-    plant = build_plant(scene)
-    plant.settle(scene.sim.settle_s)
+    tb = Testbed(scene)
+    plant = tb.plant()
     physics_hz = 1.0 / plant.dt
     div = scene.sim.control_divider
     n_steps = round(args.seconds * physics_hz)
@@ -65,12 +64,12 @@ def main():
     bare = (time.perf_counter() - t) / n_steps
     rows.append(("bare mj_step loop (baseline)", bare))
 
-    loop = make_loop(scene, plant)
-    ident = identify_path(scene, loop)
-    gen = build_excitation(scene, physics_hz, 0)
+    loop = tb.loop(plant)
+    ident = tb.identify_on(loop)
+    gen = tb.excitation(physics_hz, 0)
     block = gen.next(n_ticks * div)
-    exc = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
-    ref = tick_reference(scene, block.shaft_angle_rad, div)
+    exc = tb.excitation_input(plant, block.force_n)
+    ref = tb.references(block.shaft_angle_rad)
 
     def timed(controller):
         plant.set_state(state)
@@ -84,7 +83,7 @@ def main():
 
     rows.append(("loop: excitation + sampling, no controller", timed(None)))
     for name in ("fxlms", "mpsm-lms"):
-        ctrl = build_controller(scene.with_controller(name), ident, ref.shape[1], plant.drive_limits)
+        ctrl = Testbed(scene, ident).with_controller(name).controller(plant.drive_limits)
         ctrl.warm_up()
         rows.append((f"closed loop, 4x4 {name} (R={ref.shape[1]}, path {ident.path.n_taps} taps)", timed(ctrl)))
 

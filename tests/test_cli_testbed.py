@@ -19,9 +19,9 @@ import pytest
 
 from mslms.cli import main
 from mslms.control import CONTROLLERS
-from mslms.evaluate import summarize
-from mslms.results import SimResult
-from mslms.scene import load_scene
+from mslms.testbed.evaluate import summarize
+from mslms.testbed.results import SimResult
+from mslms.testbed.scene import load_scene
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = str(REPO / "scenes" / "bench_strut.toml")
@@ -263,8 +263,8 @@ def test_bad_input_through_the_module_entry_point(args, tmp_path):
 def test_bad_controller_is_rejected_before_any_simulation(args, tmp_path, capsys, monkeypatch):
     """A wrong name must not cost a full measurement first (``compare`` validates every name up front; the
     transmissibility command should too)."""
-    import mslms.sim
-    import mslms.transmissibility
+    import mslms.testbed.testbed
+    import mslms.testbed.transmissibility
 
     calls = []
 
@@ -272,8 +272,8 @@ def test_bad_controller_is_rejected_before_any_simulation(args, tmp_path, capsys
         calls.append(a)
         raise AssertionError("simulated before the input was validated")
 
-    monkeypatch.setattr(mslms.transmissibility, "measure", spy)
-    monkeypatch.setattr(mslms.sim, "simulate", spy)
+    monkeypatch.setattr(mslms.testbed.transmissibility, "measure", spy)
+    monkeypatch.setattr(mslms.testbed.testbed, "simulate", spy)
     rc = main([*args, "--out", str(tmp_path / "out"), "--no-progress", "--no-figures"])
     capsys.readouterr()
     assert rc == 2 and not calls

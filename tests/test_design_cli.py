@@ -15,8 +15,8 @@ import pytest
 from mslms.cli import main
 from mslms.control import CONTROLLERS
 from mslms.control import kernels as K
-from mslms.scene import load_scene
-from mslms.sim import simulate
+from mslms.testbed.scene import load_scene
+from mslms.testbed.testbed import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = str(REPO / "scenes" / "bench_strut.toml")

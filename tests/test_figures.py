@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from mslms.control import ARXModel, ControlPath
-from mslms.evaluate import summarize
-from mslms.identify import PathIdentification
 from mslms.plots.compare_figures import write_compare_figures
 from mslms.plots.frf_figures import write_identification_figure, write_transmissibility_figure
 from mslms.plots.run_figures import amplitude_spectrum, write_run_figures
-from mslms.results import SimResult
+from mslms.testbed.evaluate import summarize
+from mslms.testbed.identify import PathIdentification
+from mslms.testbed.results import SimResult
+from mslms.testbed.scene import scene_from_mapping
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FS = 4000.0
@@ -56,7 +57,7 @@ def synthetic_result(controller: str = "fxlms", residual: float = 0.1, diverge_a
         w_index, w = np.zeros(0, dtype=np.int64), np.zeros((0, 0, 0, 0))
     div = None if diverge_at_s is None else n_off + round(diverge_at_s * FS)
     return SimResult(
-        scene={"scene": {"name": "synthetic_box"}, "excitation": {"shaft_hz": SHAFT}},
+        scene=scene_from_mapping({"scene": {"name": "synthetic_box"}, "excitation": {"shaft_hz": SHAFT}}),
         controller=controller, controller_info={}, physics_hz=2 * FS, control_hz=FS, n_off=n_off,
         error=error, drive=drive, monitor=np.zeros((n, 1)), record_divider=1,
         reference=np.zeros((n, 6)), excitation_n=np.zeros(n), shaft_hz=np.full(n, SHAFT),

@@ -11,7 +11,7 @@ from scipy import signal as sps
 
 from mslms.cli import main
 from mslms.control import make_controller
-from mslms.paper import PaperConfig, control_path, run_case
+from mslms.paper.reproduction import PaperConfig, control_path, run_case
 from mslms.signals import PAPER_CASES, paper_case, second_order_plant
 from mslms.signals.plants import first_order_lag_delay
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from mslms.control import CONTROLLERS
-from mslms.scene import SECTIONS, Scene, SceneError, load_scene, scene_from_mapping
+from mslms.testbed.scene import SECTIONS, Scene, SceneError, load_scene, scene_from_mapping
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = sorted((REPO / "scenes").glob("*.toml"))

@@ -23,23 +23,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from mslms.evaluate import summarize
-from mslms.identify import fit_fir, linearization_check
-from mslms.loop import ClosedLoop
 from mslms.plant import MujocoPlant, PlantError
-from mslms.results import SimResult
-from mslms.scene import SceneError, load_scene
-from mslms.sim import (
-    build_controller,
-    build_excitation,
-    build_plant,
-    build_tachometer,
-    identify_path,
-    identify_scene,
-    make_loop,
-    simulate,
-)
-from mslms.transmissibility import measure
+from mslms.testbed.evaluate import summarize
+from mslms.testbed.identify import fit_fir, linearization_check
+from mslms.testbed.loop import ClosedLoop
+from mslms.testbed.results import SimResult
+from mslms.testbed.scene import SceneError, load_scene
+from mslms.testbed.testbed import Testbed, identify_scene, simulate
+from mslms.testbed.transmissibility import measure
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = REPO / "scenes" / "bench_strut.toml"
@@ -123,7 +114,7 @@ def test_scene_with_bad_name_fails_before_running():
 
 # ---- the loop ------------------------------------------------------------------------------------------
 def test_dynamic_part_is_zero_at_rest():
-    p = build_plant(bench())
+    p = Testbed(bench()).plant(settle=False)
     p.settle(1.0)  # the 100 Hz, 5 % mode: e^-31 of the gravity transient
     assert np.array_equal(p.error(), np.zeros(1)) and np.array_equal(p.monitor(), np.zeros(2))
     # raw readings are not zero: the accelerometer reads +g and the load cell the static weight
@@ -144,7 +135,7 @@ def test_dynamic_part_is_zero_at_rest():
 def test_delay_semantics(delay):
     """A unit drive computed on tick j is applied during tick j + 1 + D and first seen in the error sampled
     at the end of that tick (the load cell sees the piezo force at once), never earlier."""
-    p = build_plant(bench())
+    p = Testbed(bench()).plant(settle=False)
     p.settle(0.1)
     state = p.get_state()
     n, j = 24, 5
@@ -180,15 +171,13 @@ def test_seeded_determinism():
 
 
 def _chunk_setup(scene, n):
-    plant = build_plant(scene)
-    plant.settle(scene.sim.settle_s)
+    tb = Testbed(scene)
+    plant = tb.plant()
     physics_hz = 1.0 / plant.dt
     div = scene.sim.control_divider
-    ident = identify_path(scene, make_loop(scene, plant))
-    block = build_excitation(scene, physics_hz, scene.sim.seed).next(n * div)
-    exc = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
-    ref = np.ascontiguousarray(build_tachometer(scene).reference(block.shaft_angle_rad[div - 1 :: div]))
-    return plant, ident, exc, ref, div
+    ident = tb.identify_on(tb.loop(plant))
+    block = tb.excitation(physics_hz).next(n * div)
+    return plant, ident, tb.excitation_input(plant, block.force_n), tb.references(block.shaft_angle_rad), div
 
 
 @pytest.mark.parametrize("record_divider", [1, 3])
@@ -199,9 +188,9 @@ def test_chunked_run_equals_one_shot(record_divider):
     state = plant.get_state()
 
     def fresh():
-        c = build_controller(scene, ident, ref.shape[1], plant.drive_limits)
+        c = Testbed(scene, ident).controller(plant.drive_limits)
         c.arm_watchdog(1.0)
-        return c, make_loop(scene, plant)
+        return c, Testbed(scene).loop(plant)
 
     c, loop = fresh()
     one = loop.run(n, excitation=exc, reference=ref, controller=c, record_divider=record_divider)
@@ -274,9 +263,9 @@ def _linear_path(lin, plant, div, delay, n_imp):
 @pytest.fixture(scope="module")
 def bench_identification():
     s = load_scene(BENCH)  # the scene's own identification settings (1 s, 512 taps)
-    plant = build_plant(s)
+    plant = Testbed(s).plant(settle=False)
     plant.settle(s.sim.settle_s)
-    ident = identify_path(s, make_loop(s, plant))
+    ident = Testbed(s).identify_on(Testbed(s).loop(plant))
     lin = linearization_check(plant, seed=s.sim.seed)
     return s, plant, ident, lin
 
@@ -309,7 +298,7 @@ def test_identified_fir_predicts_held_out_data(bench_identification):
 
 def test_linearisation_check_gearbox():
     s = load_scene(GEARBOX)
-    plant = build_plant(s)
+    plant = Testbed(s).plant(settle=False)
     plant.settle(s.sim.settle_s)
     state = plant.get_state()
     lin = linearization_check(plant, seed=s.sim.seed)
@@ -332,7 +321,7 @@ def test_linearisation_check_rest_reading_is_the_settled_one():
     """The simulated response starts from rest with zero drive: the prediction error must not contain a
     constant offset (the rest reading must be taken at the settled state, not after the FD perturbations)."""
     s = load_scene(BENCH)
-    plant = build_plant(s)
+    plant = Testbed(s).plant(settle=False)
     plant.settle(s.sim.settle_s)
     lin = linearization_check(plant, n_steps=400)
     resid = lin["simulated"][:, 0] - lin["predicted"][:, 0]
@@ -386,7 +375,7 @@ def test_result_save_load_round_trip(bench_run, tmp_path):
             a, b = getattr(r, k), getattr(q, k)
             assert a.dtype == b.dtype and np.array_equal(a, b), k
         assert summarize(q) == summarize(r)
-    assert json.loads((out / "scene.json").read_text()) == r.scene
+    assert json.loads((out / "scene.json").read_text()) == r.scene.to_dict()
     with pytest.raises(FileNotFoundError):
         SimResult.load(tmp_path / "nothing")
 
@@ -440,9 +429,9 @@ def test_identification_is_done_on_the_nominal_plant():
     assert np.array_equal(a.path.fir, b.path.fir)
     assert np.array_equal(a.arx.a, b.arx.a) and np.array_equal(a.arx.b, b.arx.b)
     # teeth: identified on the perturbed plant itself the path is different
-    plant = build_plant(perturbed)
+    plant = Testbed(perturbed).plant(settle=False)
     plant.settle(perturbed.sim.settle_s)
-    c = identify_path(perturbed, make_loop(perturbed, plant))
+    c = Testbed(perturbed).identify_on(Testbed(perturbed).loop(plant))
     assert not np.allclose(c.path.fir, a.path.fir, rtol=0.05, atol=0)
     # and simulate() designs on the nominal plant while running the perturbed one
     rp, rn = simulate(perturbed), simulate(nominal)
@@ -451,8 +440,8 @@ def test_identification_is_done_on_the_nominal_plant():
 
 
 def test_perturbed_plant_really_is_perturbed():
-    p = build_plant(bench(("plant.mass_scale", 1.2), ("plant.stiffness_scale", 0.9)))
-    q = build_plant(bench())
+    p = Testbed(bench(("plant.mass_scale", 1.2), ("plant.stiffness_scale", 0.9))).plant(settle=False)
+    q = Testbed(bench()).plant(settle=False)
     i = q.model.body("mass").id
     assert p.model.body_mass[i] == pytest.approx(1.2 * q.model.body_mass[i])
     assert p.model.tendon_stiffness[0] == pytest.approx(0.9 * q.model.tendon_stiffness[0])

@@ -19,7 +19,7 @@ import pytest
 
 viser = pytest.importorskip("viser")
 
-from mslms.scene import load_scene  # noqa: E402
+from mslms.testbed.scene import load_scene  # noqa: E402
 from mslms.viz import convert as cv  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -196,7 +196,7 @@ def scene():
 
 @pytest.fixture(scope="module")
 def ident(scene):
-    from mslms.sim import identify_scene
+    from mslms.testbed.testbed import identify_scene
 
     return identify_scene(scene)
 
@@ -323,7 +323,7 @@ def test_protocol_dropdown_switches_controller(scene, ident):
 
 
 def test_replay(tmp_path, scene):
-    from mslms.sim import simulate
+    from mslms.testbed.testbed import simulate
     from mslms.viz.app import start_view
     from mslms.viz.replay import ReplaySource
 
@@ -391,13 +391,16 @@ def test_choice_parameters_are_dropdowns_and_switch_the_predictor(scene, ident):
         h.viewer.controller.value = "mpsm-lms"
         h.viewer._on_controller(None)
         handles = {hd.label: hd for hd in h.viewer._param_handles}
-        assert tuple(handles["predictor"].options) == ("hold", "ar")
-        assert handles["predictor"].value == "hold"
-        h.source.command("param", ("predictor", "ar"))
+        choices = tuple(handles["predictor"].options)
+        assert set(choices) >= {"hold", "ar"}
+        tuned = scene.with_controller("mpsm-lms").controller.params.get("predictor", "hold")
+        assert handles["predictor"].value == tuned  # the scene's value is shown
+        other = next(c for c in choices if c != tuned)
+        h.source.command("param", ("predictor", other))
         deadline = time.time() + 10
         while time.time() < deadline:
             ctrl = h.source.ctrl
-            if ctrl is not None and ctrl.name == "mpsm-lms" and ctrl.params.predictor == "ar":
+            if ctrl is not None and ctrl.name == "mpsm-lms" and ctrl.params.predictor == other:
                 break
             time.sleep(0.05)
-        assert h.source.ctrl.params.predictor == "ar", h.source.message
+        assert h.source.ctrl.params.predictor == other, h.source.message

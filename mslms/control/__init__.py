@@ -25,7 +25,15 @@ from .base import Controller, Divergence, Params, Watchdog
 from .decentralized import Decentralized
 from .mpsmc import MPSMCDesign, design_mpsmc
 from .paths import ARXModel, ControlPath
-from .registry import CONTROLLERS, controller_names, get_controller, make_controller, register
+from .registry import (
+    CONTROLLERS,
+    controller_names,
+    controller_needs,
+    get_controller,
+    make_controller,
+    model_based,
+    register,
+)
 from .simulate import PathSimulator, SignalResult, run_signal
 
 __all__ = [
@@ -41,9 +49,11 @@ __all__ = [
     "SignalResult",
     "Watchdog",
     "controller_names",
+    "controller_needs",
     "design_mpsmc",
     "get_controller",
     "make_controller",
+    "model_based",
     "register",
     "run_signal",
 ]

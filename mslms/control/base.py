@@ -20,7 +20,7 @@ import numpy as np
 
 from . import kernels as K
 from .paths import ARXModel, ControlPath
-from .validation import check_array, check_float, check_int
+from ..core.validation import check_array, check_float, check_int
 
 
 def pfield(

@@ -41,7 +41,7 @@ from .base import Controller
 from .decentralized import Decentralized
 from .mpsmc import MPSMCDesign, design_mpsmc
 from .paths import ARXModel, ControlPath
-from .validation import check_array, check_float, check_int
+from ..core.validation import check_array, check_float, check_int
 
 #: the λ grid of :func:`auto_lambda`: 1e-3 .. 1e6, four values per decade
 LAMBDA_GRID = 10.0 ** np.arange(-3.0, 6.0 + 1e-9, 0.25)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal as sps
 
-from .validation import check_array, check_float, check_int
+from ..core.validation import check_array, check_float, check_int
 
 _MAX_AUTO_TAPS = 4096
 

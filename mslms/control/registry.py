@@ -18,6 +18,31 @@ def register(cls: type[Controller]) -> type[Controller]:
     return cls
 
 
+def controller_needs(cls: type[Controller]) -> frozenset[str]:
+    """What a caller must give controller class ``cls`` beyond its parameters, read from the class itself
+    (the one place that knows it; callers never test names):
+
+    - ``"path"``: a :class:`~mslms.control.paths.ControlPath` model (filtered references, feedback direction);
+    - ``"filtered"``: it has the ``filtered`` option (the filtered-reference choice of a scene applies);
+    - ``"model"``: an :class:`~mslms.control.paths.ARXModel` of the path (its feedback is model based).
+    """
+    from dataclasses import fields
+
+    from . import kernels as K
+
+    needs = {"path"}
+    if "filtered" in {f.name for f in fields(cls.Params)}:
+        needs.add("filtered")
+    if cls.fb_law == K.FB_MPSMC:
+        needs.add("model")
+    return frozenset(needs)
+
+
+def model_based(name: str) -> bool:
+    """Whether controller ``name`` has model-based (MPSMC) feedback, whose loop ``mslms design`` analyses."""
+    return "model" in controller_needs(get_controller(name))
+
+
 def controller_names() -> list[str]:
     return list(CONTROLLERS)
 

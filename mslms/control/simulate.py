@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.validation import check_array, check_int
 from . import kernels as K
 from .base import Controller, Divergence
 from .paths import ControlPath
-from .validation import check_array, check_int
 
 
 class PathSimulator:

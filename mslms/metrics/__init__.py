@@ -9,7 +9,7 @@
 Records are arrays (n,) or (n, channels), time along axis 0; (n,) is one channel, so results keep a
 channel axis.  Attenuations are in dB, positive when control lowers the level.  Every bad input raises
 ValueError naming the parameter and the value.  This package imports numpy and scipy only (plus the shared
-checks of :mod:`mslms.control.validation`), never mujoco, matplotlib or viser.
+checks of :mod:`mslms.core.validation`), never mujoco, matplotlib or viser.
 """
 
 from .broadband import band_rms, broadband_attenuation_db

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.validation import check_array, check_float
+from ..core.validation import check_array, check_float
 from .tones import as_channels, ratio_db, same_channels
 
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.validation import check_float
+from ..core.validation import check_float
 from .tones import as_channels
 
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
-from ..control.validation import check_array, check_float, check_int
+from ..core.validation import check_array, check_float, check_int
 from .tones import as_channels
 
 

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.validation import check_array, check_float, check_int
+from ..core.validation import check_array, check_float, check_int
 
 #: a line counts as a multiple of ``fundamental_hz`` when f / f0 is this close (relative) to an integer
 HARMONIC_RTOL = 1e-6

@@ -13,7 +13,7 @@ def pyplot():
 
 def save(fig, path) -> None:
     """Save ``fig`` as PNG atomically and close it."""
-    from ..atomic import atomic_path
+    from ..core.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)

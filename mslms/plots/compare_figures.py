@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..evaluate import steady_windows
+from ..testbed.evaluate import steady_windows
 from . import pyplot, save
 from .run_figures import (
     ACCEL_UNIT,
@@ -26,7 +26,7 @@ from .run_figures import (
 def _scene_name(results: dict, summaries: dict) -> str:
     names = {s.get("scene") for s in summaries.values() if s.get("scene")}
     if not names:
-        names = {r.scene.get("scene", {}).get("name", "?") for r in results.values()}
+        names = {r.scene.name for r in results.values()}
     return ", ".join(sorted(str(n) for n in names))
 
 
@@ -157,7 +157,7 @@ def write_compare_figures(results: dict, summaries: dict, out_dir) -> list[Path]
     results : dict of str -> SimResult
         One run per controller (same scene); the control-off baseline is the first run's off window.
     summaries : dict of str -> dict
-        ``mslms.evaluate.summarize`` of each run, same keys.
+        ``mslms.testbed.evaluate.summarize`` of each run, same keys.
     out_dir : path
         Folder (created if missing).
 

@@ -14,7 +14,7 @@ def write_design_figure(report, out_path) -> Path:
 
     Parameters
     ----------
-    report : mslms.design.DesignReport
+    report : mslms.testbed.design.DesignReport
         Uses ``analysis`` (``freqs_hz`` (n_freq,), ``sensitivity_db`` (n_freq, L), ``sigma_max_db``
         (n_freq,)), ``lines`` (labels and ``freqs_hz`` of the excitation lines, marked), ``error_names``.
     out_path : path

@@ -73,7 +73,7 @@ def write_identification_figure(ident, out_path) -> Path:
 
     Parameters
     ----------
-    ident : mslms.identify.PathIdentification
+    ident : mslms.testbed.identify.PathIdentification
     out_path : path
 
     Returns

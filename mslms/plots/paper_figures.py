@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..paper import BEYOND_PAPER
+from ..paper.reproduction import BEYOND_PAPER
 from . import pyplot, save
 
 _WINDOW_S = 0.01  # the last 10 ms of each run, as the paper shows a few periods
@@ -21,7 +21,7 @@ def _tail(run, fs_hz):
 
 
 def write_paper_figures(result, out_dir: Path) -> list[Path]:
-    """Figures of both settings of a :class:`mslms.paper.PaperResult`.
+    """Figures of both settings of a :class:`mslms.paper.reproduction.PaperResult`.
 
     Paper setting, per case: ``{case}_lms_mpsm.png`` (fig. 6/9/12, with the predictive variant when run),
     ``{case}_smlms.png`` (fig. 7/10/13), ``{case}_error.png`` (fig. 8/11/14); plus ``robustness.png``.

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..evaluate import steady_windows
+from ..testbed.evaluate import steady_windows
 from . import pyplot, save
 
 ACCEL_UNIT = "m/s²"
@@ -348,7 +348,7 @@ def write_run_figures(result, summary: dict, out_dir) -> list[Path]:
     ----------
     result : SimResult
     summary : dict
-        ``mslms.evaluate.summarize(result)`` (tones, broadband attenuation, effort, divergence).
+        ``mslms.testbed.evaluate.summarize(result)`` (tones, broadband attenuation, effort, divergence).
     out_dir : path
         Folder (created if missing).
 

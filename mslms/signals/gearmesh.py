@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from ..control.validation import check_array, check_float, check_int
+from ..core.validation import check_array, check_float, check_int
 
 SPEED_KINDS = ("constant", "ramp", "drift")
 

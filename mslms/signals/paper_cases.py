@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.validation import check_float, check_int
+from ..core.validation import check_float, check_int
 
 PAPER_CASES = ("tones", "am", "fm")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.validation import check_float
+from ..core.validation import check_float
 
 
 def second_order_plant(wn_hz: float, zeta: float, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:

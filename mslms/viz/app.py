@@ -21,7 +21,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -470,7 +469,7 @@ def start_view(scene_path=None, controller: str | None = None, host: str = "127.
         source = ReplaySource(replay)
     else:
         if scene is None:
-            from ..scene import load_scene
+            from ..testbed.scene import load_scene
 
             scene = load_scene(scene_path, list(overrides))
         source = LiveSim(scene, controller=controller, identification=identification, chunk_s=chunk_s)
@@ -521,20 +520,3 @@ def run_view(scene_path, controller: str | None = None, host: str = "127.0.0.1",
     finally:
         handle.stop()
     return 0
-
-
-def cmd_view(args) -> int:
-    """The ``mslms view`` command (arguments parsed by :mod:`mslms.cli`)."""
-    from ..cli import UsageError, parse_override
-
-    if args.scene is None and args.replay is None:
-        raise UsageError("view needs a SCENE or --replay DIR")
-    if args.port < 0 or args.port > 65535:
-        raise UsageError(f"--port {args.port}: must be 0..65535")
-    if args.replay is not None and not Path(args.replay).exists():
-        raise UsageError(f"--replay {args.replay}: no such folder")
-    try:
-        return run_view(args.scene, controller=args.controller, host=args.host, port=args.port, replay=args.replay,
-                        overrides=[parse_override(s) for s in args.set])
-    except PortInUseError as exc:
-        raise UsageError(str(exc)) from None

@@ -1,7 +1,7 @@
 """The live simulation behind the viewer: its own thread, commands in, snapshots out.
 
 :class:`LiveSim` owns the plant, the closed loop, the gear-mesh generator, the tachometer and the
-controller (built with :func:`mslms.sim.build_controller` on the control path identified once at start).
+controller, all from one :class:`mslms.testbed.testbed.Testbed` (control path identified once at start).
 It runs chunks of ``chunk_s`` simulated seconds (10 ms by default) through :meth:`ClosedLoop.run`, and a
 second, uncontrolled copy of the plant (the *shadow*) on exactly the same excitation: the control-off
 baseline is therefore always the one for the current shaft speed, amplitude and sidebands.
@@ -30,8 +30,7 @@ import mujoco
 import numpy as np
 
 from ..metrics import tone_amplitudes
-from ..scene import Scene, SceneError
-from ..sim import at_ticks
+from ..testbed.scene import Scene, SceneError
 
 SPECTRUM_N = 2048  # control samples per spectrum / tone estimate (0.2 s at 10 kHz)
 RMS_WINDOW_S = 0.05  # sliding RMS window of strut loads and foot accelerations
@@ -145,7 +144,7 @@ class LiveSim:
     controller : str, optional
         Initial controller (default: the scene's); ``"off"`` for none.
     identification : PathIdentification, optional
-        The control path; identified with :func:`mslms.sim.identify_scene` when not given.
+        The control path; identified on the nominal plant (:attr:`Testbed.identification`) when not given.
     chunk_s : float
         Simulated seconds per chunk.
     shadow : bool
@@ -156,25 +155,24 @@ class LiveSim:
 
     def __init__(self, scene: Scene, controller: str | None = None, identification=None, chunk_s: float = 0.01,
                  shadow: bool = True):
-        from ..sim import build_excitation, build_plant, build_tachometer, identify_scene, make_loop
+        from ..testbed.testbed import Testbed
 
         self.scene = scene
-        self.plant = build_plant(scene)
-        self.plant.settle(scene.sim.settle_s)
+        self.testbed = Testbed(scene, identification)
+        self.plant = self.testbed.plant()
         self.model = self.plant.model
-        self.loop = make_loop(scene, self.plant)
+        self.loop = self.testbed.loop(self.plant)
         self.shadow = None
         if shadow:
-            self.shadow_plant = build_plant(scene)
-            self.shadow_plant.settle(scene.sim.settle_s)
-            self.shadow = make_loop(scene, self.shadow_plant)
-        self.ident = identification if identification is not None else identify_scene(scene)
+            self.shadow_plant = self.testbed.plant()
+            self.shadow = self.testbed.loop(self.shadow_plant)
+        self.ident = self.testbed.identification
         self.physics_hz = 1.0 / self.plant.dt
         self.div = scene.sim.control_divider
         self.control_hz = self.physics_hz / self.div
-        self.gen = build_excitation(scene, self.physics_hz, scene.sim.seed)
-        self.tach = build_tachometer(scene)
-        self.n_refs = self.tach.reference(np.zeros(1)).shape[1]
+        self.gen = self.testbed.excitation(self.physics_hz)
+        self.tach = self.testbed.tachometer()
+        self.n_refs = self.testbed.n_refs
         self.chunk_ticks = max(1, round(chunk_s * self.control_hz))
         self.settled_xpos = self.plant.data.xpos.copy()
         self.settled_xquat = self.plant.data.xquat.copy()
@@ -346,17 +344,15 @@ class LiveSim:
 
     def _build(self, name: str, params: dict) -> None:
         """Build controller ``name`` with ``params`` over the scene's; on failure keep the old one."""
-        from ..sim import build_controller
-
         if name not in self.controller_names:
             raise ValueError(f"unknown controller {name!r}")
         if name == "off":
             self.ctrl, self._name = None, "off"
             self.message = "controller off"
             return
-        base = self.scene if name == self.scene.controller.name and not params else None
-        sc = base if base is not None else self.scene.with_controller(name, **params)
-        ctrl = build_controller(sc, self.ident, self.n_refs, self.plant.drive_limits)
+        keep = name == self.scene.controller.name and not params
+        tb = self.testbed if keep else self.testbed.with_controller(name, **params)
+        ctrl = tb.controller(self.plant.drive_limits)
         self.ctrl, self._name = ctrl, name
         self.params[name] = dict(params)
         self._arm()
@@ -390,10 +386,8 @@ class LiveSim:
     def _chunk(self) -> None:
         n, div = self.chunk_ticks, self.div
         block = self.gen.next(n * div)
-        g = self.plant.excitation_gains
-        exc = block.force_n * g[0] if g.size == 1 else np.ascontiguousarray(block.force_n[:, None] * g[None, :])
-        theta = at_ticks(block.shaft_angle_rad, div)
-        ref = np.ascontiguousarray(self.tach.reference(theta))
+        exc = self.testbed.excitation_input(self.plant, block.force_n)
+        ref = self.testbed.references(block.shaft_angle_rad)
         ctrl = self.ctrl if self.enabled else None
         rec = self.loop.run(n, excitation=exc, reference=ref, controller=ctrl)
         d = self.plant.data

@@ -1,6 +1,6 @@
 """Play back a saved ``mslms run`` result in the viewer (no simulation).
 
-A :class:`mslms.results.SimResult` holds the error, drive and monitor channels at the control rate but no
+A :class:`mslms.testbed.results.SimResult` holds the error, drive and monitor channels at the control rate but no
 body poses.  Choice made here: the bodies stay at the settled pose of the result's model (settled with the
 scene's ``settle_s``); what moves is everything recorded: strut colours and numbers from the load-cell
 monitor channels (sliding RMS), foot-accelerometer arrows from the error channels, the error trace, its
@@ -19,17 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..metrics import tone_amplitudes
-from ..results import SimResult
-from ..scene import scene_from_mapping
+from ..testbed.results import SimResult
 from .live import RMS_WINDOW_S, SPECTRUM_N, TRACE_S, Snapshot, load_cell_channels, spectrum_db, strut_tendons
-
-
-def scene_of(result: SimResult):
-    """The resolved scene a result was run with."""
-    data = {k: dict(v) for k, v in result.scene.items()}
-    head = data.get("scene", {})
-    where = head.pop("path", "") or "<scene>"
-    return scene_from_mapping(data, where)
 
 
 class ReplaySource:
@@ -38,14 +29,13 @@ class ReplaySource:
     kind = "replay"
 
     def __init__(self, path: str | Path):
-        from ..sim import build_plant
+        from ..testbed.testbed import Testbed
         from .convert import tendon_specs
 
         self.path = Path(path)
         self.result = r = SimResult.load(path)
-        self.scene = scene_of(r)
-        self.plant = build_plant(self.scene)
-        self.plant.settle(self.scene.sim.settle_s)
+        self.scene = r.scene
+        self.plant = Testbed(self.scene).plant()
         self.model = self.plant.model
         self.settled_xpos = self.plant.data.xpos.copy()
         self.settled_xquat = self.plant.data.xquat.copy()

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .control import ARXModel, ControlPath
+from ..control import ARXModel, ControlPath
 from .loop import ClosedLoop
 
 

@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import atomic_path, write_json
+from ..core.atomic import atomic_path, write_json
+from .scene import Scene, scene_from_mapping
 
 _ARRAYS = ("error", "drive", "monitor", "reference", "excitation_n", "shaft_hz", "weights", "weight_index")
 
@@ -42,7 +43,7 @@ class SimResult:
         The excitation's tone lines at the nominal speed.
     """
 
-    scene: dict
+    scene: Scene
     controller: str
     controller_info: dict
     physics_hz: float
@@ -87,7 +88,10 @@ class SimResult:
         return np.arange(self.n_samples) / self.control_hz
 
     def meta(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _ARRAYS}
+        """JSON-ready scalars and lists (the scene as its resolved mapping)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _ARRAYS}
+        out["scene"] = self.scene.to_dict()
+        return out
 
     def save(self, out_dir: str | Path) -> Path:
         """Write ``out_dir/result.npz`` and ``out_dir/scene.json`` atomically; returns the npz path."""
@@ -97,7 +101,7 @@ class SimResult:
         with atomic_path(npz) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **{k: getattr(self, k) for k in _ARRAYS})
-        write_json(out / "scene.json", self.scene)
+        write_json(out / "scene.json", self.scene.to_dict())
         return npz
 
     @classmethod
@@ -114,6 +118,15 @@ class SimResult:
         if meta.get("drive_limits") is not None:
             meta["drive_limits"] = tuple(meta["drive_limits"])
         meta["lines"] = [tuple(x) for x in meta["lines"]]
+        meta["scene"] = _saved_scene(meta["scene"], p)
         return cls(**meta, **arrays)
+
+
+def _saved_scene(data: dict, where: Path) -> Scene:
+    """The resolved scene a run saved (its own file path, if any, kept for error messages)."""
+    data = {k: dict(v) for k, v in data.items()}
+    head = data.get("scene", {})
+    path = head.pop("path", "") or f"{where} (scene)"
+    return scene_from_mapping(data, str(path))
 
 

@@ -1,7 +1,8 @@
 """``mslms design``: the MPSMC feedback loop of a scene, analysed before anything runs.
 
-The control path is identified on the nominal plant exactly as a run does (:func:`mslms.sim.identify_scene`),
-the scene's controller is built as a run builds it (:func:`mslms.sim.build_controller`), and its unconstrained
+The control path is identified on the nominal plant exactly as a run does
+(:attr:`mslms.testbed.testbed.Testbed.identification`), the scene's controller is built as a run builds it
+(:meth:`mslms.testbed.testbed.Testbed.controller`), and its unconstrained
 feedback law (:mod:`mslms.control.loop_analysis`) is closed around the identified models: closed-loop
 poles, sensitivity over 0 .. Nyquist and modulus margin, and the predicted change of every excitation line
 at every error sensor for the scene's own control-off disturbance (a short control-off run of the scene's
@@ -17,12 +18,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .control import CONTROLLERS, ControlPath
-from .control import kernels as K
-from .control import loop_analysis as la
-from .metrics import tone_phasors
+from ..control import CONTROLLERS, ControlPath, model_based
+from ..control import kernels as K
+from ..control import loop_analysis as la
+from ..metrics import tone_phasors
 from .scene import Scene
-from .sim import build_controller, build_excitation, build_plant, build_tachometer, identify_scene, make_loop
+from .testbed import Testbed, at_ticks
 
 #: the identified model the prediction is made on: the ARX model MPSMC is designed on.  Measured on
 #: gearbox_mesh and bench_strut it predicts every line within 0.5 dB where the loop is stable, while the FIR
@@ -33,7 +34,7 @@ PREDICTION_MODEL = "arx"
 
 def mpsmc_controllers() -> list[str]:
     """Registered controllers whose feedback law is MPSMC."""
-    return [name for name, cls in CONTROLLERS.items() if cls.fb_law == K.FB_MPSMC]
+    return [name for name in CONTROLLERS if model_based(name)]
 
 
 def check_mpsmc(name: str) -> None:
@@ -72,20 +73,19 @@ def control_off_lines(scene: Scene) -> LineDisturbance:
     this repeats that window (same plant, excitation and seed) without the control-on part.
     """
     s = scene.sim
-    plant = build_plant(scene)
+    tb = Testbed(scene)
+    plant = tb.plant()
     physics_hz = 1.0 / plant.dt
     div = s.control_divider
     control_hz = physics_hz / div
-    plant.settle(s.settle_s)
-    loop = make_loop(scene, plant)
-    gen = build_excitation(scene, physics_hz, s.seed)
+    loop = tb.loop(plant)
+    gen = tb.excitation(physics_hz)
     n_off = round(s.off_s * control_hz)
     block = gen.next(n_off * div)
-    excitation = np.ascontiguousarray(block.force_n[:, None] * plant.excitation_gains[None, :])
     loop.reset()
-    rec = loop.run(n_off, excitation=excitation)
+    rec = loop.run(n_off, excitation=tb.excitation_input(plant, block.force_n))
     half = slice(n_off - n_off // 2, n_off)
-    shaft = float(np.mean(block.shaft_hz[div - 1 :: div][half]))
+    shaft = float(np.mean(at_ticks(block.shaft_hz, div)[half]))
     nominal = scene.excitation.shaft_hz
     lines = [(ln.label, ln.freq_hz / nominal) for ln in gen.lines() if 0 < ln.freq_hz / nominal * shaft
              < 0.5 * control_hz]
@@ -220,14 +220,16 @@ def design_scene(scene: Scene, controller: str | None = None, auto_lam: bool = F
     check_mpsmc(name)
     if name != scene.controller.name:
         scene = scene.with_controller(name)
-    ident = identify_scene(scene)
+    tb = Testbed(scene)
+    ident = tb.identification
     models = _models(ident)
     fs = ident.control_hz
     tried = None
     if auto_lam:
         scene, tried = _auto_lam_scene(scene, name, ident, models[PREDICTION_MODEL], fs)
-    tach = build_tachometer(scene)
-    ctrl = build_controller(scene, ident, tach.n_ref, None)  # no drive limits: the unconstrained law
+        tb = Testbed(scene, ident)
+    tach = tb.tachometer()
+    ctrl = tb.controller(None)  # no drive limits: the unconstrained law (unless the scene sets limit_v)
     fb = la.controller_feedback(ctrl)
     # the FIR's poles would cost an eigenvalue problem of its length (seconds for 512 taps): its
     # sensitivity, margin and line predictions are kept for comparison, its stability is not computed

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 class SceneError(ValueError):
@@ -245,7 +245,7 @@ class Scene:
 
     def with_controller(self, name: str, **params) -> Scene:
         """The same scene with another controller: the scene's parameters that it has, then ``params``."""
-        from .control import CONTROLLERS
+        from ..control import CONTROLLERS
 
         if name != "off" and name not in CONTROLLERS:
             raise SceneError(f"{self.path or '<scene>'}: controller {name!r} is invalid; must be one of off, "
@@ -356,7 +356,7 @@ def _coerce(tp, value, label: str):
 
 
 def _check_controller(c: ControllerSection, where: str) -> None:
-    from .control import CONTROLLERS
+    from ..control import CONTROLLERS
 
     if not isinstance(c.tuning, dict):
         raise SceneError(f"{where}: controller.tuning must be a table of tables, got {c.tuning!r}")

@@ -14,9 +14,9 @@ from dataclasses import asdict
 import numpy as np
 from scipy import signal as sps
 
-from .metrics import h1_frf
+from ..metrics import h1_frf
 from .scene import Scene
-from .sim import at_ticks, build_controller, build_excitation, build_plant, identify_scene, make_loop, tick_reference
+from .testbed import Testbed, at_ticks
 
 _CONVERGE_S = 1.0
 
@@ -32,26 +32,25 @@ def _broadband(scene: Scene, n: int, physics_hz: float, control_hz: float, seed:
 def measure(scene: Scene, controlled: bool) -> dict:
     """One H1 measurement; returns {"freq_hz", "h": {path: complex array}, "coherence": {path: array}}."""
     t = scene.transmissibility
-    plant = build_plant(scene)
+    tb = Testbed(scene)
+    plant = tb.plant()
     physics_hz = 1.0 / plant.dt
     div = scene.sim.control_divider
     control_hz = physics_hz / div
-    plant.settle(scene.sim.settle_s)
-    loop = make_loop(scene, plant)
+    loop = tb.loop(plant)
     n_meas = round(t.duration_s * control_hz)
     n_conv = round(_CONVERGE_S * control_hz) if controlled else 0
     n = n_conv + n_meas
     force = _broadband(scene, n * div, physics_hz, control_hz, scene.sim.seed)
     ctrl, reference = None, None
     if controlled:
-        ident = identify_scene(scene)
-        block = build_excitation(scene, physics_hz, scene.sim.seed).next(n * div)
+        block = tb.excitation(physics_hz).next(n * div)
         force = force + block.force_n
-        reference = tick_reference(scene, block.shaft_angle_rad, div)
-        ctrl = build_controller(scene, ident, reference.shape[1], plant.drive_limits)
-    excitation = np.ascontiguousarray(force[:, None] * plant.excitation_gains[None, :])
+        reference = tb.references(block.shaft_angle_rad)
+        ctrl = tb.controller(plant.drive_limits)
+        ctrl.warm_up()  # control is on from the first sample: the watchdog takes its level from its start
     loop.reset()
-    rec = loop.run(n, excitation=excitation, reference=reference, controller=ctrl)
+    rec = loop.run(n, excitation=tb.excitation_input(plant, force), reference=reference, controller=ctrl)
     x = at_ticks(force, div)[n_conv:]
     sl = slice(n_conv, n)
     out: dict = {"h": {}, "coherence": {}, "unit": {}}

@@ -31,10 +31,10 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import numpy as np
 from scipy import signal as sps
 
-from .control import ControlPath, get_controller, make_controller, run_signal
-from .control.validation import check_float, check_int
-from .signals import PAPER_CASES, paper_case
-from .signals.plants import first_order_lag_delay, second_order_plant
+from ..control import ControlPath, get_controller, make_controller, run_signal
+from ..core.validation import check_float, check_int
+from ..signals import PAPER_CASES, paper_case
+from ..signals.plants import first_order_lag_delay, second_order_plant
 
 #: Algorithm columns that are not in the paper (marked as such in the table).
 BEYOND_PAPER = ("mpsm-lms-ar",)

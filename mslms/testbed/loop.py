@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .plant import MujocoPlant
+from ..plant import MujocoPlant
 
 
 def _lowpass(filt, tmp, x, rest, a) -> None:

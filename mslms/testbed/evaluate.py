@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
-from .metrics.tones import ratio_db
+from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
+from ..metrics.tones import ratio_db
 from .results import SimResult
 
 
@@ -24,7 +24,7 @@ def steady_windows(r: SimResult) -> tuple[slice, slice]:
 
 def line_orders(r: SimResult) -> list[tuple[str, float]]:
     """(label, shaft order) of every excitation line under the control-rate Nyquist frequency."""
-    nominal = float(r.scene["excitation"]["shaft_hz"])
+    nominal = r.scene.excitation.shaft_hz
     out = []
     for label, f in r.lines:
         order = f / nominal
@@ -57,7 +57,7 @@ def summarize(r: SimResult) -> dict:
     eff = effort(r.drive[r.n_off :], r.drive_limits) if r.n_samples > r.n_off else None
     sim_s = r.n_samples / r.control_hz
     return {
-        "scene": r.scene["scene"]["name"],
+        "scene": r.scene.name,
         "controller": r.controller,
         "diverged": r.diverged,
         "divergence": None if not r.diverged else {"time_s": round(r.divergence_index / r.control_hz, 6),

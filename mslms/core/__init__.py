@@ -1,0 +1,1 @@
+"""Core helpers every layer may use: argument validation and atomic file writes (numpy only, nothing heavy)."""

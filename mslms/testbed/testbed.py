@@ -1,0 +1,282 @@
+"""The testbed: one scene assembled once, and the one place where a run is put together.
+
+:class:`Testbed` builds, from a :class:`~mslms.testbed.scene.Scene`, everything a run needs: the plant
+(the scene's, or the nominal one the controllers are designed on), the closed loop, the gear-mesh
+excitation, the tachometer references, the control path identified on the nominal plant (once, cached)
+and the controllers (through the registry, which says what each needs).  ``mslms run``, ``compare``,
+``transmissibility``, ``identify``, ``design`` and the 3D view all go through it; plant and controller
+meet only in :class:`~mslms.testbed.loop.ClosedLoop`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import Decentralized, controller_needs, get_controller, make_controller
+from ..plant import MujocoPlant
+from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
+from .identify import PathIdentification, identify_control_path, linearization_check
+from .loop import ClosedLoop, LoopRecord
+from .results import SimResult
+from .scene import Scene, SceneError
+
+_WEIGHT_RECORDS_PER_S = 200  # weight snapshots per simulated second (weights are small but many)
+
+
+def at_ticks(x: np.ndarray, divider: int) -> np.ndarray:
+    """The physics-rate record ``x`` at each control-sample instant (the end of every tick)."""
+    return x[divider - 1 :: divider]
+
+
+class Testbed:
+    """A scene assembled once.
+
+    Parameters
+    ----------
+    scene : Scene
+    identification : PathIdentification, optional
+        The control path identified on the nominal plant; identified on first use when not given (and
+        then shared by every :meth:`with_controller` copy).
+    """
+
+    __test__ = False  # not a pytest test class despite its name
+
+    def __init__(self, scene: Scene, identification: PathIdentification | None = None):
+        self.scene = scene
+        self._ident = [identification]  # a shared cell: copies made by with_controller see one identification
+
+    # ---- the parts -------------------------------------------------------------------------------------
+    def plant(self, nominal: bool = False, settle: bool = True) -> MujocoPlant:
+        """A new plant of the scene, settled; ``nominal`` ignores its mass/stiffness perturbation."""
+        p = self.scene.plant
+        plant = MujocoPlant(self.scene.model_path(), p.actuators, p.error_sensors, p.monitor_sensors,
+                            p.excitation_channels, p.excitation_gains,
+                            mass_scale=1.0 if nominal else p.mass_scale,
+                            stiffness_scale=1.0 if nominal else p.stiffness_scale)
+        if settle:
+            plant.settle(self.scene.sim.settle_s)
+        return plant
+
+    def loop(self, plant: MujocoPlant) -> ClosedLoop:
+        """The scene's closed loop (divider, delay, sensor noise, anti-alias filter) around ``plant``."""
+        s = self.scene
+        return ClosedLoop(plant, s.sim.control_divider, delay=s.sensing.delay_samples, noise_rms=s.sensing.noise_rms,
+                          antialias_hz=s.sensing.antialias_hz, seed=s.sim.seed)
+
+    def excitation(self, physics_hz: float, seed: int | None = None) -> GearMeshGenerator:
+        """The scene's gear-mesh generator at the physics rate (seeded by the scene unless ``seed``)."""
+        x = self.scene.excitation
+        seed = self.scene.sim.seed if seed is None else seed
+        speed = SpeedProfile(kind=x.speed, shaft_hz=x.shaft_hz,
+                             end_shaft_hz=x.end_shaft_hz if x.speed == "ramp" else None,
+                             ramp_start_s=x.ramp_start_s, ramp_duration_s=x.ramp_duration_s,
+                             drift_rel_rms=x.drift_rel_rms, drift_time_s=x.drift_time_s, seed=seed)
+        spec = GearMeshSpec(teeth=x.teeth, harmonic_amplitudes_n=tuple(x.harmonic_amplitudes_n),
+                            am_depth=tuple(x.am_depth), fm_index_rad=tuple(x.fm_index_rad),
+                            noise_rms_n=x.noise_rms_n, impact_n=x.impact_n, impact_width_s=x.impact_width_s,
+                            seed=seed)
+        return GearMeshGenerator(spec, speed, physics_hz)
+
+    @staticmethod
+    def excitation_input(plant: MujocoPlant, force_n: np.ndarray) -> np.ndarray:
+        """Physics-rate values of the plant's excitation channels for a mesh force record ``force_n`` (n,), N:
+        (n,) for one channel (a scalar write per step in the loop), else (n, channels)."""
+        g = plant.excitation_gains
+        if g.size == 1:
+            return np.ascontiguousarray(force_n * g[0])
+        return np.ascontiguousarray(force_n[:, None] * g[None, :])
+
+    def tachometer(self) -> Tachometer:
+        r = self.scene.reference
+        orders = mesh_orders(self.scene.excitation.teeth, tuple(r.harmonics)) + tuple(r.shaft_orders)
+        return Tachometer(orders, quadrature=r.quadrature)
+
+    def references(self, shaft_angle_rad: np.ndarray) -> np.ndarray:
+        """Tachometer references (n_ticks, R) from a physics-rate shaft angle, at the control instants."""
+        div = self.scene.sim.control_divider
+        return np.ascontiguousarray(self.tachometer().reference(at_ticks(shaft_angle_rad, div)))
+
+    @property
+    def n_refs(self) -> int:
+        return self.tachometer().reference(np.zeros(1)).shape[1]
+
+    # ---- identification --------------------------------------------------------------------------------
+    def identify_on(self, loop: ClosedLoop) -> PathIdentification:
+        """The scene's identification through ``loop`` from its plant's current (settled) state."""
+        idn = self.scene.identification
+        return identify_control_path(loop, round(idn.duration_s * loop.control_hz), idn.probe_rms_v, idn.fir_taps,
+                                     idn.arx_na, idn.arx_nb, idn.holdout, self.scene.sim.seed)
+
+    @property
+    def identification(self) -> PathIdentification:
+        """The control path identified on the NOMINAL plant (mass and stiffness scales 1): controllers are
+        designed on the nominal plant and run on the scene's (possibly perturbed) one.  Cached."""
+        if self._ident[0] is None:
+            self._ident[0] = self.identify_on(self.loop(self.plant(nominal=True)))
+        return self._ident[0]
+
+    def identify_and_linearize(self) -> tuple[MujocoPlant, PathIdentification, dict]:
+        """``mslms identify``: the nominal plant, its identified control path and its linearisation check."""
+        plant = self.plant(nominal=True)
+        ident = self.identify_on(self.loop(plant))
+        self._ident[0] = ident
+        return plant, ident, linearization_check(plant, seed=self.scene.sim.seed)
+
+    # ---- controllers -----------------------------------------------------------------------------------
+    def with_controller(self, name: str, **params) -> Testbed:
+        """The same testbed (and identification) with another controller (see :meth:`Scene.with_controller`)."""
+        tb = Testbed(self.scene.with_controller(name, **params))
+        tb._ident = self._ident
+        return tb
+
+    def controller(self, limits=None):
+        """The scene's controller on the identified path, or None for ``off``.
+
+        What a controller is given (the identified FIR path, the ARX model, the filtered-reference option) is
+        what the registry says it needs; ``limits`` are the plant's drive limits unless the scene sets
+        ``controller.limit_v``.
+        """
+        c = self.scene.controller
+        if c.name == "off":
+            return None
+        ident = self.identification
+        cls = get_controller(c.name)
+        needs = controller_needs(cls)
+        limit = (-c.limit_v, c.limit_v) if c.limit_v > 0 else limits
+
+        def one(idn: PathIdentification):
+            kw = dict(c.params, path=idn.path, limit=limit)
+            if "filtered" in needs:
+                kw.setdefault("filtered", c.filtered_reference)
+            if "model" in needs:
+                kw["model"] = idn.arx
+            return make_controller(cls.name, self.n_refs, idn.path.n_act, idn.path.n_err, **kw)
+
+        if c.structure == "decentralized":
+            if ident.path.n_act != ident.path.n_err:
+                raise ValueError(f"controller.structure = 'decentralized' pairs actuator m with sensor m and needs "
+                                 f"as many of each, got {ident.path.n_act} actuators and {ident.path.n_err} sensors")
+            return Decentralized([one(ident.diagonal(i)) for i in range(ident.path.n_act)])
+        return one(ident)
+
+    # ---- runs ------------------------------------------------------------------------------------------
+    def run(self, progress: bool = False) -> SimResult:
+        """Settle, identify (nominal plant), control-off baseline, control on; the scene's controller."""
+        t_wall = time.perf_counter()
+        s = self.scene.sim
+        plant = self.plant()
+        physics_hz = 1.0 / plant.dt
+        div = s.control_divider
+        control_hz = physics_hz / div
+        loop = self.loop(plant)
+        n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
+        if n_off < 2 or n_on < 2:
+            raise SceneError(f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
+                             f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)")
+        ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
+        gen = self.excitation(physics_hz)
+        n = n_off + n_on
+        block = gen.next(n * div)
+        excitation = self.excitation_input(plant, block.force_n)
+        reference = self.references(block.shaft_angle_rad)
+        ctrl = self.controller(plant.drive_limits)
+        if ctrl is not None:
+            _warn_unstable_feedback(ctrl, ident)
+            ctrl.warm_up()  # the kernels compile (or load) now, not inside the timed loop
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n, unit="tick", desc=f"{self.scene.name}: {self.scene.controller.name}", leave=False)
+        prog = _Progress(bar)
+        loop.reset()
+        t_loop = time.perf_counter()
+        off = loop.run(n_off, excitation=excitation[: n_off * div], record_divider=s.record_divider, on_block=prog)
+        if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
+            ctrl.arm_watchdog(max(float(np.mean(off.error[n_off // 2 :] ** 2)), 1e-300))
+        segments: list[LoopRecord] = []
+        weights, w_index = [], []
+        every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
+        done = 0
+        while done < n_on:
+            m = min(every, n_on - done)
+            a = (n_off + done) * div
+            seg = loop.run(m, excitation=excitation[a : a + m * div],
+                           reference=reference[n_off + done : n_off + done + m], controller=ctrl,
+                           record_divider=s.record_divider, on_block=prog)
+            segments.append(seg)
+            if ctrl is not None:
+                weights.append(ctrl.weights)
+                w_index.append(n_off + done + m - 1)
+            done += m
+        loop_wall_s = time.perf_counter() - t_loop
+        if bar is not None:
+            bar.close()
+        cat = lambda name: np.concatenate([getattr(off, name)] + [getattr(g, name) for g in segments])  # noqa: E731
+        divergence = None if ctrl is None else ctrl.divergence
+        return SimResult(
+            scene=self.scene,
+            controller=self.scene.controller.name,
+            controller_info={} if ctrl is None else ctrl.describe(),
+            physics_hz=physics_hz,
+            control_hz=control_hz,
+            n_off=n_off,
+            error=cat("error"),
+            drive=cat("drive"),
+            monitor=cat("monitor"),
+            record_divider=s.record_divider,
+            reference=reference,
+            excitation_n=at_ticks(block.force_n, div).copy(),
+            shaft_hz=at_ticks(block.shaft_hz, div).copy(),
+            weights=np.array(weights) if weights else np.zeros((0, 0, 0, 0)),
+            weight_index=np.array(w_index, dtype=np.int64),
+            divergence_index=None if divergence is None else n_off + divergence.index,
+            divergence_reason=None if divergence is None else divergence.reason,
+            error_names=list(plant.error_names),
+            actuator_names=list(plant.actuator_names),
+            monitor_names=list(plant.monitor_names),
+            reference_labels=list(self.tachometer().labels),
+            lines=[(ln.label, ln.freq_hz) for ln in gen.lines()],
+            drive_limits=plant.drive_limits,
+            identification_fit_db=None if ident is None else {"fir": ident.fir_fit_db.tolist(),
+                                                             "arx": ident.arx_fit_db.tolist()},
+            wall_s=time.perf_counter() - t_wall,
+            loop_wall_s=loop_wall_s,
+        )
+
+    def compare(self, names: list[str]) -> dict[str, SimResult]:
+        """One run per controller (``off`` included if named) on one identified path."""
+        return {name: self.with_controller(name).run() for name in names}
+
+
+def simulate(scene: Scene, progress: bool = False, identification: PathIdentification | None = None) -> SimResult:
+    """Run ``scene`` (its ``controller`` section says which controller; ``off`` for none)."""
+    return Testbed(scene, identification).run(progress)
+
+
+def identify_scene(scene: Scene) -> PathIdentification:
+    """The scene's control path identified on its nominal plant (see :attr:`Testbed.identification`)."""
+    return Testbed(scene).identification
+
+
+def _warn_unstable_feedback(ctrl, ident: PathIdentification | None) -> None:
+    """One line on stderr when MPSMC feedback is predicted unstable on the identified model (poles only: cheap);
+    the run goes on."""
+    from .design import unstable_feedback_warning
+
+    msg = unstable_feedback_warning(ctrl, ident)
+    if msg:
+        print(f"mslms: {msg}", file=sys.stderr)
+
+
+@dataclass
+class _Progress:
+    bar: object = None
+
+    def __call__(self, n):
+        if self.bar is not None:
+            self.bar.update(n)
