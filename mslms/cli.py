@@ -6,6 +6,7 @@ Thin: parse, call the library, print, choose the exit code.  Bad input exits 2 w
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -229,15 +230,21 @@ def _cmd_view(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from .control import CONTROLLERS
-    from .testbed.scene import REPO_ROOT
+    import tomllib
 
-    print("scenes:")
-    for p in sorted((REPO_ROOT / "scenes").glob("*.toml")):
-        print(f"  {p.relative_to(REPO_ROOT)}")
-    print("models:")
-    for p in sorted((REPO_ROOT / "models").glob("*.xml")):
-        print(f"  {p.relative_to(REPO_ROOT)}")
+    from .control import CONTROLLERS
+    from .testbed.resources import data_dir, shipped_models, shipped_scenes
+
+    print(f"scenes (run one by name, e.g. `mslms run bench_strut`; from {data_dir('scenes')}):")
+    for p in shipped_scenes():
+        try:
+            about = tomllib.loads(p.read_text()).get("scene", {}).get("description", "")
+        except (OSError, tomllib.TOMLDecodeError):
+            about = "(unreadable)"
+        print(f"  {p.stem:<18} {about}")
+    print(f"models (from {data_dir('models')}):")
+    for p in shipped_models():
+        print(f"  {p.name}")
     print("controllers:")
     for name, cls in CONTROLLERS.items():
         params = ", ".join(f"{s['name']}={s['default']}" for s in cls.Params.specs())
@@ -319,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:  # the reader of stdout went away (`mslms list | head`): not an error of ours
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (keep the interpreter's final flush quiet)
+        return 0
     except (ValueError, OSError) as exc:  # bad input or an unwritable output: one line, no traceback
         print(f"mslms: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

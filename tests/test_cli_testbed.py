@@ -186,17 +186,33 @@ def test_list_prints_scenes_models_controllers(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
     for p in sorted((REPO / "scenes").glob("*.toml")):
-        assert f"scenes/{p.name}" in out
+        assert f"\n  {p.stem} " in out  # by the name `mslms run NAME` takes
     for p in sorted((REPO / "models").glob("*.xml")):
-        assert f"models/{p.name}" in out
+        assert p.name in out
     for name in CONTROLLERS:
         assert name in out
+
+
+def test_run_finds_a_shipped_scene_by_name_and_controller_overrides_apply_to_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no scenes/ folder here: the name is the shipped scene's
+    args = ["run", "bench_strut", "--controller", "mpsmc", "--set", "controller.lam=50", "--set", "sim.on_s=0.2",
+            "--out", "r", "--no-figures", "--no-progress"]
+    assert main(args) == 0
+    saved = json.loads((tmp_path / "r" / "scene.json").read_text())
+    assert saved["scene"]["name"] == "bench_strut"
+    assert saved["controller"]["name"] == "mpsmc" and saved["controller"]["lam"] == 50
+
+
+def test_unknown_scene_name_lists_the_shipped_ones(capsys):
+    assert main(["run", "no_such_scene", "--out", "x"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no_such_scene" in err and "bench_strut" in err and "\n" not in err
 
 
 def test_list_through_the_module_entry_point():
     res = _cli("list")
     assert res.returncode == 0, res.stderr
-    assert "scenes/bench_strut.toml" in res.stdout and "models/bench_strut.xml" in res.stdout
+    assert "\n  bench_strut " in res.stdout and "bench_strut.xml" in res.stdout
     assert "fxlms" in res.stdout
 
 

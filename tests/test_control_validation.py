@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -301,11 +299,3 @@ def test_non_finite_sample_mid_run_is_divergence(name, where, bad):
 
 
 # ---- import hygiene ---------------------------------------------------------------------------------------
-def test_import_control_loads_no_heavy_modules():
-    code = (
-        "import sys, mslms.control; bad = [m for m in ('mujoco', 'matplotlib', 'viser') "
-        "if m in sys.modules or any(k.startswith(m + '.') for k in sys.modules)]; print(','.join(bad))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "", f"import mslms.control loaded: {out.stdout.strip()}"

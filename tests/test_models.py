@@ -160,7 +160,7 @@ def test_gearbox_strut_loads_kN_and_statics(gearbox):
     m, d, _ = gearbox
     gb = m.body("gearbox").id
     axial = np.array([d.sensordata[_sensor_slice(m, f"foot{i}_force")][2] for i in range(4)])
-    # kN to tens of kN (DESIGN.md sec. 2); the rotor thrust puts the struts in tension (z < 0)
+    # kN to tens of kN (docs/models.md); the rotor thrust puts the struts in tension (z < 0)
     assert np.all(axial < -1e3) and np.all(axial > -1e5), axial
     # the load cell sees the strut force: spring + damper + piezo, up to the 1 kg foot's weight/inertia
     for i in range(4):

@@ -1,4 +1,4 @@
-"""Scene files -> validated frozen dataclasses (DESIGN.md sec. 7): strict loading, overrides through the same
+"""Scene files -> validated frozen dataclasses (docs: README, Scenes): strict loading, overrides through the same
 validation, lossless ``to_dict`` round trip, ``with_controller`` parameter hand-over.
 
 No MuJoCo run here: these tests only parse and validate.

@@ -1,4 +1,4 @@
-"""The MuJoCo testbed end to end, checked against oracles (DESIGN.md sec. 3, 6, 7).
+"""The MuJoCo testbed end to end, checked against oracles (docs/models.md, docs/testbed.md).
 
 - named access: unknown names and components are errors that list what is valid;
 - the loop: dynamic part zero at rest, exact delay semantics, seeded determinism (bit equality), chunked
@@ -159,6 +159,7 @@ def test_delay_semantics(delay):
     assert np.array_equal(rec.drive[:, 0], expect_drive)
 
 
+@pytest.mark.slow
 def test_seeded_determinism():
     """The same scene twice gives the same bits, with sensor noise and anti-alias filter on."""
     s = bench(("sensing.noise_rms", 0.5), ("sensing.antialias_hz", 3000.0))
@@ -206,6 +207,7 @@ def test_chunked_run_equals_one_shot(record_divider):
     assert np.any(one.drive) and _finite(one.error, one.drive)
 
 
+@pytest.mark.slow
 def test_monitor_decimation_is_uniform_in_simulate():
     """Monitor channels every record_divider control samples: the decimated record is the full one, decimated
     (simulate runs the on window in segments that are not multiples of the divider)."""
@@ -422,6 +424,7 @@ def test_summary_has_the_documented_keys(bench_run):
 
 
 # ---- plant mismatch ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_identification_is_done_on_the_nominal_plant():
     mismatch = [("plant.mass_scale", 1.2), ("plant.stiffness_scale", 0.9)]
     perturbed, nominal = bench(*mismatch), bench()

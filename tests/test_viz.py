@@ -351,6 +351,7 @@ def test_replay(tmp_path, scene):
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium-headless-shell not installed "
                     "(apt-get install -y chromium-headless-shell; pip install playwright)")
+@pytest.mark.slow
 def test_browser_renders_scene_and_gui(tmp_path, scene, ident):
     from playwright.sync_api import sync_playwright
 

@@ -12,7 +12,7 @@ from a system whose memory is not short against ``nperseg`` (lightly damped mode
 must be finer than the half-power bandwidth) is the other limit.  Where S_xx is zero H1 is undefined and
 is NaN.
 
-The passive bench check (DESIGN section 6): a mass m on a spring k and damper c in parallel, base fixed,
+The passive bench check (docs/models.md): a mass m on a spring k and damper c in parallel, base fixed,
 driven by a force F; the force into the base is (c s + k) z and
 
     |T(f)| = |F_base / F| = sqrt((1 + (2 ζ r)²) / ((1 - r²)² + (2 ζ r)²)),

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+from .resources import find_model, find_scene, shipped_scenes
+
 
 
 class SceneError(ValueError):
@@ -222,14 +223,9 @@ class Scene:
     transmissibility: TransmissibilitySection
 
     def model_path(self) -> Path:
-        """The model file: relative to the scene file's folder, the working folder, then the repository."""
-        p = Path(self.plant.model)
-        if p.is_absolute():
-            return p
-        for base in ([Path(self.path).parent] if self.path else []) + [Path.cwd()]:
-            if (base / p).exists():
-                return base / p
-        return REPO_ROOT / p
+        """The model file (:func:`mslms.testbed.resources.find_model`): relative to the scene file's folder,
+        the folder above it, the working folder, else the shipped model of that file name."""
+        return find_model(self.plant.model, self.path or None)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scene (every default filled in), JSON-ready."""
@@ -263,11 +259,15 @@ class Scene:
 def load_scene(path: str | Path, overrides: list[tuple[str, Any]] | None = None) -> Scene:
     """Read and validate a scene file (TOML, or the ``scene.json`` a run saved); ``overrides`` are
     (``section.key``, value) pairs."""
-    path = Path(path)
+    found = find_scene(path)
+    if found is None:
+        names = ", ".join(p.stem for p in shipped_scenes())
+        raise SceneError(f"{path}: no such scene file or shipped scene (shipped: {names})")
+    path = found
     try:
         text = path.read_text()
-    except (FileNotFoundError, IsADirectoryError):
-        raise SceneError(f"{path}: no such scene file") from None
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        raise SceneError(f"{path}: cannot read the scene file ({exc.strerror})") from None
     try:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
