@@ -22,7 +22,8 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
     """What a caller must give controller class ``cls`` beyond its parameters, read from the class itself
     (the one place that knows it; callers never test names):
 
-    - ``"path"``: a :class:`~mslms.control.paths.ControlPath` model (filtered references, feedback direction);
+    - ``"path"``: a :class:`~mslms.control.paths.ControlPath` model (filtered references, the direction of
+      sliding-mode feedback, the ARX model of MPSMC when none is given);
     - ``"filtered"``: it has the ``filtered`` option (the filtered-reference choice of a scene applies);
     - ``"model"``: an :class:`~mslms.control.paths.ARXModel` of the path (its feedback is model based).
     """
@@ -30,8 +31,11 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
 
     from . import kernels as K
 
-    needs = {"path"}
-    if "filtered" in {f.name for f in fields(cls.Params)}:
+    needs = set()
+    has_filtered = "filtered" in {f.name for f in fields(cls.Params)}
+    if cls.needs_path or has_filtered or cls.fb_law != K.FB_NONE:
+        needs.add("path")
+    if has_filtered:
         needs.add("filtered")
     if cls.fb_law == K.FB_MPSMC:
         needs.add("model")

@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import numpy as np
 from scipy import signal as sps
 
-from ..control import ControlPath, get_controller, make_controller, run_signal
+from ..control import ControlPath, controller_needs, get_controller, make_controller, run_signal
 from ..core.validation import check_float, check_int
 from ..signals import PAPER_CASES, paper_case
 from ..signals.plants import first_order_lag_delay, second_order_plant
@@ -194,22 +194,23 @@ def control_path(cfg: PaperConfig, bandwidth_hz: float | None = None, gain: floa
     return ControlPath.from_tf(b, a)
 
 
+#: table columns that are a registered controller with extra settings (beyond the paper)
+_VARIANTS = {"mpsm-lms-ar": ("mpsm-lms", ("predictor",))}
+
+
 def _controller(cfg: PaperConfig, algo: str, model: ControlPath):
-    """Build ``algo`` (a column name) designed on ``model``."""
-    name = "mpsm-lms" if algo == "mpsm-lms-ar" else algo
-    kw: dict = {"path": model}
-    if name in ("lms", "fxlms", "nlms", "sm-lms1", "sm-lms2", "mpsm-lms"):
-        kw |= dict(taps=cfg.taps, mu=cfg.mu if name != "nlms" else 0.5)
-    if name in ("sm-lms1", "sm-lms2", "mpsmc", "mpsm-lms"):
-        kw["alpha"] = cfg.alpha
-    if name == "sm-lms2":
-        kw |= dict(gain=cfg.gain, epsilon=cfg.epsilon)
-    if name in ("mpsmc", "mpsm-lms"):
-        kw |= dict(horizon=cfg.horizon, lam=cfg.lam)
-    if algo == "mpsm-lms-ar":
-        kw |= dict(predictor="ar", predictor_order=cfg.predictor_order, predictor_mu=cfg.predictor_mu)
-    if name == "lms":
-        kw.pop("path")  # plain LMS knows nothing of the path
+    """Build ``algo`` (a column name) designed on ``model``: every parameter of the configuration that the
+    controller has, and the path model when the registry says it needs one."""
+    name, extra = _VARIANTS.get(algo, (algo, ()))
+    cls = get_controller(name)
+    values = dict(taps=cfg.taps, mu=cfg.mu, alpha=cfg.alpha, gain=cfg.gain, epsilon=cfg.epsilon,
+                  horizon=cfg.horizon, lam=cfg.lam)
+    if "predictor" in extra:
+        values |= dict(predictor="ar", predictor_order=cfg.predictor_order, predictor_mu=cfg.predictor_mu)
+    have = {f.name for f in fields(cls.Params)}
+    kw = {k: v for k, v in values.items() if k in have}
+    if "path" in controller_needs(cls):
+        kw["path"] = model
     return make_controller(name, **kw)
 
 

@@ -149,7 +149,9 @@ class Testbed:
         limit = (-c.limit_v, c.limit_v) if c.limit_v > 0 else limits
 
         def one(idn: PathIdentification):
-            kw = dict(c.params, path=idn.path, limit=limit)
+            kw = dict(c.params, limit=limit)
+            if "path" in needs:
+                kw["path"] = idn.path
             if "filtered" in needs:
                 kw.setdefault("filtered", c.filtered_reference)
             if "model" in needs:
