@@ -10,6 +10,7 @@ accelerometer reads +g at rest).
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -30,6 +31,22 @@ def _index(idx: list[int]):
     if step > 0 and all(b - a == step for a, b in itertools.pairwise(idx)):
         return slice(idx[0], idx[-1] + 1, step)
     return np.asarray(idx)
+
+
+@dataclass(frozen=True)
+class PlantChannels:
+    """Index views of a plant's channels (slices or index arrays into ``ctrl`` / ``sensordata``).
+
+    ``error_rest`` and ``monitor_rest`` (L,), (P,) are the sensor readings at the settled state: the static
+    part subtracted to give the dynamic part.
+    """
+
+    actuators: slice | np.ndarray
+    excitation: slice | np.ndarray
+    error: slice | np.ndarray
+    monitor: slice | np.ndarray
+    error_rest: np.ndarray
+    monitor_rest: np.ndarray
 
 
 class MujocoPlant:
@@ -143,6 +160,13 @@ class MujocoPlant:
         mujoco.mj_forward(self.model, self.data)
 
     # ---- channels ------------------------------------------------------------------------------------
+    @property
+    def channels(self) -> PlantChannels:
+        """Where the named channels sit in ``data.ctrl`` and ``data.sensordata``, and the settled sensor
+        readings: what a closed loop needs to drive and sample the plant without per-step name lookups."""
+        return PlantChannels(actuators=self._act, excitation=self._exc, error=self._err, monitor=self._mon,
+                             error_rest=self._err_rest, monitor_rest=self._mon_rest)
+
     def error(self) -> np.ndarray:
         """Dynamic part of the error sensors (L,)."""
         return self.data.sensordata[self._err] - self._err_rest

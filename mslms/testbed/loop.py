@@ -124,8 +124,9 @@ class ClosedLoop:
         m, d = p.model, p.data
         step = mujoco.mj_step
         ctrl, sd = d.ctrl, d.sensordata
-        act, exc, err, mon = p._act, p._exc, p._err, p._mon
-        rest = p._err_rest
+        ch = p.channels
+        act, exc, err, mon = ch.actuators, ch.excitation, ch.error, ch.monitor
+        rest = ch.error_rest
         div, D = self.divider, self.delay
         L, M = p.n_err, p.n_act
         E = np.empty((n, L))
@@ -186,8 +187,8 @@ class ClosedLoop:
                 P[(k - first) // record_divider] = sd[mon]
             if on_block is not None and k % 1024 == 1023:
                 on_block(1024)
-        if p._mon_rest.size:
-            P -= p._mon_rest
+        if ch.monitor_rest.size:
+            P -= ch.monitor_rest
         self._pending = drives[n:].copy()
         self._tick = t0 + n
         if on_block is not None:
