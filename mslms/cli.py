@@ -327,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except BrokenPipeError:  # the reader of stdout went away (`mslms list | head`): not an error of ours
-        sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (keep the interpreter's final flush quiet)
+        sys.stdout = open(os.devnull, "w")  # keep the interpreter's final flush quiet
         return 0
     except (ValueError, OSError) as exc:  # bad input or an unwritable output: one line, no traceback
         print(f"mslms: error: {exc}", file=sys.stderr)

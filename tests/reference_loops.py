@@ -23,8 +23,13 @@ output(r_k)
     history h_l and the recursion is iterated N times for d_j .. d_{j+N-1}, and
     dU = -(Kz [E; U] + Kp d->) with Kp = e1^T (H^T H + lam I)^-1 H^T L (I_N kron Dhat) (first L rows of
     each step);
+    with predictor "lines" (output-disturbance form) the state is a parallel model X (driven by the feedback
+    only) and an oscillator prior xo_l (2K) per sensor: delta = e_{k-1} - X[:L], xf_l = xo_l + k_o (delta_l -
+    Ho xo_l), the disturbance predictions d_{k+i} = (Ho * mask) Phi^{i+1} xf_l for i = 0..N, and
+    y_fb = -(Kx X + Kdd d->) with Kx, Kdd the first move of min |Sop (Phiy X + Gamma U + d->)|^2 + lam |U|^2;
     y = y_F + y_fb, clipped to the limits (saturated actuators flagged);
-    MPSMC stores U <- y_fb, or for a saturated actuator the input really applied, clip(y - y_F, lo, hi).
+    MPSMC stores U <- y_fb, or for a saturated actuator the input really applied, clip(y - y_F, lo, hi);
+    "lines" then steps X <- A X + B U and xo_l <- Phi xf_l.
 
 adapt(e_k)
     g = e_k (LMS, NLMS, FxLMS) or alpha (alpha e_k + e_{k-1}) (sm-lms1, eq. 35);
@@ -33,7 +38,7 @@ adapt(e_k)
         grad_m = g_m u (unfiltered, sensor m paired with actuator m) or sum_l g_l x'_{l,m} (filtered),
         step = mu, or mu / (delta + |x_m|^2) for NLMS (x_m the actuator's whole regressor);
     sm-lms2: s <- alpha e_k + e_{k-1};
-    MPSMC: E <- [e_k, e_{k-1}, ..., U_k, U_{k-1}, ...] (error slots and input slots shifted);
+    MPSMC: E <- [e_k, e_{k-1}, ..., U_k, U_{k-1}, ...] (error slots and input slots shifted; not "lines");
     e_{k-1} <- e_k.
 
 Watchdog (as documented in ``mslms.control.base.Watchdog``): non-finite inputs, non-finite or runaway
@@ -137,8 +142,9 @@ class ReferenceController:
         if fb == "mpsmc":
             self.A = np.asarray(mpsmc["A"], float)
             self.B = np.asarray(mpsmc["B"], float)
-            self.Kz = np.asarray(mpsmc["Kz"], float)
-            self.Kd = np.asarray(mpsmc["Kd"], float)
+            if predictor != "lines":
+                self.Kz = np.asarray(mpsmc["Kz"], float)
+                self.Kd = np.asarray(mpsmc["Kd"], float)
             self.nae = int(mpsmc["n_error_lags"])
             n = self.A.shape[0]
             self.nu = (n - n_err * self.nae) // n_act
@@ -147,6 +153,16 @@ class ReferenceController:
             self.U = np.zeros(n_act)
             self.keep = 1.0 - input_leak
             self.predictor = predictor
+            if predictor == "lines":
+                self.Kx = np.asarray(mpsmc["Kx"], float)  # (M, n)
+                self.Kdd = np.asarray(mpsmc["Kdd"], float)  # (M, (N + 1) L), columns (step, sensor)
+                self.Phio = np.asarray(mpsmc["Phio"], float)
+                self.ko = np.asarray(mpsmc["ko"], float)
+                self.Hp = np.asarray(mpsmc["Hp"], float)  # (Ho * mask)
+                self.Ho = np.zeros(self.Phio.shape[0])
+                self.Ho[0::2] = 1.0
+                self.N = self.Kdd.shape[1] // n_err - 1
+                self.xo = np.zeros((n_err, self.Phio.shape[0]))
             if predictor == "ar":
                 self.Kp = np.asarray(mpsmc["Kp"], float)  # (M, N * L), columns (step, sensor)
                 self.N = self.Kp.shape[1] // n_err
@@ -207,6 +223,16 @@ class ReferenceController:
                 for l in range(self.L):
                     acc += self.direction[m, l] * self.s[l]
                 y_fb[m] = -self.gain * min(max(acc / self.eps, -1.0), 1.0)
+        elif self.fb == "mpsmc" and self.predictor == "lines":
+            delta = self.e_prev - self.E[: self.L]  # the error the parallel model does not explain
+            xf = self.xo + np.outer(delta - self.xo @ self.Ho, self.ko)
+            seq = np.zeros((self.N + 1, self.L))
+            x = xf.copy()
+            for i in range(self.N + 1):
+                x = x @ self.Phio.T
+                seq[i] = x @ self.Hp
+            y_fb = -(self.Kx @ self.E + self.Kdd @ seq.ravel())
+            self.xo = xf @ self.Phio.T
         elif self.fb == "mpsmc":
             d_hat = self.E - self.A @ self.E_old - self.B @ self.U  # eq. 27
             z = np.concatenate([self.E, self.U])  # Z_j = [E_j; U_{j-1}]
@@ -243,6 +269,8 @@ class ReferenceController:
                 back = np.minimum(np.maximum(y - y_ff, lo), hi)
                 applied[self.sat] = back[self.sat]
             self.U = applied
+            if self.predictor == "lines":
+                self.E = self.A @ self.E + self.B @ applied
         return y.copy()
 
     def adapt(self, e) -> None:
@@ -296,7 +324,7 @@ class ReferenceController:
                 return
         if self.fb == "smc":
             self.s = self.alpha * e + self.e_prev
-        elif self.fb == "mpsmc":
+        elif self.fb == "mpsmc" and self.predictor != "lines":
             L, M, nae, nu = self.L, self.M, self.nae, self.nu
             errs = self.E[: L * nae].reshape(nae, L).copy()
             ins = self.E[L * nae :].reshape(nu, M).copy()
@@ -349,7 +377,9 @@ def make_reference(
         if fir is not None:
             g0 = dominant_tap(fir)
             kw["direction"] = g0.T / np.max(np.abs(g0))
-    if fb == "mpsmc":
+    if fb == "mpsmc" and params.get("predictor") == "lines":
+        kw.update(predictor="lines", mpsmc=lines_design(design["a"], design["b"], ff is not None, **params))
+    elif fb == "mpsmc":
         if not isinstance(design, dict):
             design = {k: getattr(design, k) for k in ("A", "B", "Kz", "Kd", "n_error_lags")}
         keep = 1.0 - params.get("input_leak", 0.0)
@@ -510,3 +540,57 @@ def eq24_prediction_gains(A, B, n_err: int, alpha: float, N: int, lam_rel: float
     rows = (np.linalg.inv(HtH + lam * np.eye(N * M)) @ H.T)[:M] @ Lm @ np.kron(np.eye(N), Dhat)  # (M, N n)
     cols = [i * n + l for i in range(N) for l in range(n_err)]
     return rows[:, cols]
+
+
+# ---- the output-disturbance law with an oscillator bank ("lines"), from its definition ------------------
+def lines_design(a, b, has_ff: bool, *, alpha, horizon, lam, lines_hz, fs_hz, predictor_q, feedforward_hz=None,
+                 **_):
+    """Gains of the "lines" law from the ARX coefficients ``a``, ``b``, by simulating the model.
+
+    Phiy and Gamma are built column by column from the model's free and forced responses, the first move
+    from a stacked least-squares problem [Hs; sqrt(lam) I], the Kalman gain by iterating the Riccati
+    recursion to its fixed point.  Modelled lines: lines_hz and feedforward_hz merged; with a feedforward
+    its lines are modelled, not predicted.
+    """
+    A, B, nae = arx_error_state(a, b, min_error_lags=1)
+    n, M = B.shape
+    L = np.asarray(b).shape[1]
+    N = horizon
+
+    def outputs(x0, u_seq):  # y_{t+i} = X_{t+i}[:L], i = 0..N, from X_{t-1} = x0 and U_{t..t+N-1}
+        x, out = x0.copy(), []
+        for i in range(N + 1):
+            x = A @ x + B @ (u_seq[i] if i < N else np.zeros(M))
+            out.append(x[:L])
+        return np.concatenate(out)
+
+    Phiy = np.column_stack([outputs(col, np.zeros((N, M))) for col in np.eye(n)])
+    Gamma = np.column_stack([outputs(np.zeros(n), col.reshape(N, M)) for col in np.eye(N * M)])
+    Sop = np.zeros((N * L, (N + 1) * L))
+    for i in range(N):  # s_{t+i+1} = alpha e_{t+i+1} + e_{t+i}
+        for l in range(L):
+            Sop[i * L + l, (i + 1) * L + l] = alpha
+            Sop[i * L + l, i * L + l] = 1.0
+    Hs = Sop @ Gamma
+    lam_abs = lam * np.sum(Hs * Hs) / (N * M)
+    stacked = np.vstack([Hs, np.sqrt(lam_abs) * np.eye(N * M)])
+    first = np.linalg.pinv(stacked)[:M, : N * L]  # U = -pinv([Hs; sqrt(lam) I]) [free surface; 0]
+    f = np.unique(np.concatenate([np.ravel(lines_hz), np.ravel([] if feedforward_hz is None else feedforward_hz)]))
+    ff = np.ravel([] if feedforward_hz is None else feedforward_hz)
+    mask = np.array([not (has_ff and np.any(np.abs(ff - x) < 1e-6)) for x in f], float)
+    K2 = 2 * f.size
+    Phio = np.zeros((K2, K2))
+    for k, w in enumerate(2 * np.pi * f / fs_hz):
+        Phio[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]]
+    Ho = np.zeros(K2)
+    Ho[0::2] = 1.0
+    P = np.eye(K2)
+    for _ in range(200000):  # prior covariance: P <- Phi (P - P H' H P / (H P H' + 1)) Phi' + q I
+        Pn = Phio @ (P - np.outer(P @ Ho, Ho @ P) / (Ho @ P @ Ho + 1.0)) @ Phio.T + predictor_q * np.eye(K2)
+        done = np.max(np.abs(Pn - P)) < 1e-15 * np.max(np.abs(P))
+        P = Pn
+        if done:
+            break
+    ko = P @ Ho / (Ho @ P @ Ho + 1.0)
+    return dict(A=A, B=B, n_error_lags=nae, Kx=first @ Sop @ Phiy, Kdd=first @ Sop, Phio=Phio, ko=ko,
+                Hp=Ho * np.repeat(mask, 2))

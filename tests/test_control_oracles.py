@@ -178,6 +178,39 @@ CASES = [
         True,
         True,
     ),
+    # the output-disturbance law with an oscillator bank (predictor "lines"); line frequencies at fs = 1 Hz
+    # near the references' 0.03 and 0.05 cycles/sample; mpsm-lms leaves its referenced lines to the LMS
+    (
+        "mpsmc-lines-siso",
+        "mpsmc",
+        1,
+        1,
+        1,
+        dict(alpha=2.0, horizon=6, lam=0.5, predictor="lines", predictor_q=1e-3, lines_hz=(0.03, 0.11), fs_hz=1.0),
+        False,
+        True,
+    ),
+    (
+        "mpsmlms-lines-mimo",
+        "mpsm-lms",
+        2,
+        2,
+        2,
+        dict(
+            taps=3,
+            mu=0.005,
+            alpha=2.0,
+            horizon=5,
+            lam=1.0,
+            predictor="lines",
+            predictor_q=1e-2,
+            lines_hz=(0.02, 0.04, 0.12),
+            feedforward_hz=(0.03, 0.05),
+            fs_hz=1.0,
+        ),
+        False,
+        True,
+    ),
 ]
 CASE_IDS = [c[0] for c in CASES]
 
@@ -201,7 +234,9 @@ def setup_case(case, limit=None):
         plant = true_path(L, M)
     path = mc.ControlPath(fir=plant) if uses_path else None
     design = None
-    if uses_model:
+    if params.get("predictor") == "lines":
+        design = dict(a=model.a, b=model.b)  # the reference designs the "lines" law itself
+    elif uses_model:
         design = mc.design_mpsmc(
             model, params["alpha"], params["horizon"], params["lam"], params.get("input_leak", 0.0)
         )

@@ -218,3 +218,63 @@ def test_controller_without_mpsmc_feedback_is_refused():
     ctrl = mc.make_controller("lms", 1, 1, 1)
     with pytest.raises(ValueError, match="no MPSMC feedback"):
         la.controller_feedback(ctrl)
+
+
+# ---- the output-disturbance law (predictor "lines") -------------------------------------------------------
+LINES = (37.0, 120.0, 250.0)
+
+
+def lines_mpsmc(model, name="mpsmc", **kw):
+    extra = dict(taps=2, mu=0.01, filtered=True) if name == "mpsm-lms" else {}
+    return mc.make_controller(name, 1, model.n_act, model.n_err, model=model, path=own_path(model),
+                              predictor="lines", lines_hz=LINES, fs_hz=FS, predictor_q=1e-3, horizon=8,
+                              watchdog=mc.Watchdog(growth_db=200.0), **(extra | kw))
+
+
+@pytest.mark.parametrize("make", [siso_model, mimo_model])
+@pytest.mark.parametrize("lam", [1e-3, 1.0])
+def test_lines_state_space_reproduces_compiled_drives(make, lam):
+    model = make()
+    for ctrl in (lines_mpsmc(model, lam=lam), lines_mpsmc(model, "mpsm-lms", lam=lam, feedforward_hz=(120.0,))):
+        ss = la.controller_feedback(ctrl)
+        assert ss.n_states == ctrl.design.A.shape[0] + 2 * len(LINES) * model.n_err
+        e = np.random.default_rng(0).standard_normal((400, model.n_err))
+        want = drives(ctrl, e)  # zero reference: the LMS part is zero
+        got = state_space_drives(ss, e)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
+
+
+@pytest.mark.parametrize("make", [siso_model, mimo_model])
+def test_lines_sensitivity_matches_signal_level_loop(make):
+    model = make()
+    path = own_path(model)
+    L = model.n_err
+    ctrl = lines_mpsmc(model, lam=1e-2)
+    fb = la.controller_feedback(ctrl)
+    a = la.analyse_loop(path, fb, FS, n_freq=65)
+    assert a.stable and not a.dc_poles.size  # no integrator: no pole at z = 1
+    n, win = 6000, 1000
+    t = np.arange(n)
+    rng = np.random.default_rng(2)
+    for f in (60.0, 120.0, 300.0):  # off a line, on a line, off
+        d_ph = rng.standard_normal(L) + 1j * rng.standard_normal(L)
+        d = np.real(np.exp(2j * np.pi * f / FS * t)[:, None] * d_ph[None, :])
+        ctrl.reset()
+        res = mc.run_signal(ctrl, np.zeros(n), d, path=path)
+        assert not res.diverged
+        e_ph = phasor(res.e, f, win)
+        pred = a.sensitivity_at([f])[0] @ d_ph
+        np.testing.assert_allclose(e_ph, pred, rtol=0, atol=1e-6 * np.max(np.abs(d_ph)))
+    # exact model: at a predicted line S is the lam-limited residual, which vanishes with lam
+    fine = la.analyse_loop(path, la.controller_feedback(lines_mpsmc(model, lam=1e-6)), FS, n_freq=65)
+    assert np.all(np.abs(fine.sensitivity_at(list(LINES))) < 1e-3)
+    with pytest.raises(ValueError, match="no linear-predictor coefficients"):
+        la.predictor_coefficients(ctrl)
+
+
+def test_auto_lambda_designs_the_lines_law():
+    model = siso_model()
+    pick = la.auto_lambda(model, 2.0, 8, FS, grid=[1e-4, 1e-3, 1e-2, 1e-1],
+                          lines=dict(lines_hz=LINES, predicted=[True] * 3, q=1e-3))
+    assert pick.analysis.stable and pick.analysis.modulus_margin >= 0.5
+    assert hasattr(pick.design, "Kdx")

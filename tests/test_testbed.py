@@ -488,3 +488,23 @@ def test_multichannel_controller_with_more_sensors_than_actuators():
 def test_windows_shorter_than_two_control_samples_are_a_scene_error():
     with pytest.raises(SceneError, match="off_s"):
         simulate(bench(("sim.off_s", 1e-5)))
+
+
+def test_line_frequencies_are_the_excitation_lines_with_the_referenced_ones_marked():
+    tb = Testbed(bench())
+    lf = tb.line_frequencies(10000.0)
+    shaft, teeth = tb.scene.excitation.shaft_hz, tb.scene.excitation.teeth
+    gen_lines = sorted(ln.freq_hz for ln in tb.excitation(20000.0).lines())
+    assert sorted(lf["lines_hz"]) == [f for f in gen_lines if f < 5000.0]
+    assert set(lf["feedforward_hz"]) == {h * teeth * shaft for h in tb.scene.reference.harmonics}
+    assert lf["fs_hz"] == 10000.0
+
+
+def test_line_predicting_feedback_takes_the_unreferenced_sidebands_off():
+    """MPSM-LMS with predictor = "lines" (the bench's tuning): the feedforward removes the referenced tones,
+    the feedback the sidebands it models (no other algorithm changes them by more than ~2 dB here)."""
+    r = simulate(bench(("sim.on_s", 0.6)).with_controller("mpsm-lms"))
+    assert not r.diverged
+    att = {t["label"]: t["attenuation_db"]["foot_force:z"] for t in summarize(r)["tones"]}
+    assert min(att[k] for k in att if "xS" in k) > 20.0, att
+    assert min(att[k] for k in att if "xS" not in k) > 40.0, att

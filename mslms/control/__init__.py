@@ -23,7 +23,7 @@ This package imports numpy, scipy and numba only (no mujoco, matplotlib or viser
 from . import fxlms, lms, mpsmc, nlms, smlms  # noqa: F401  (register the algorithms)
 from .base import Controller, Divergence, Params, Watchdog
 from .decentralized import Decentralized
-from .mpsmc import MPSMCDesign, design_mpsmc
+from .mpsmc import MPSMCDesign, MPSMCLinesDesign, design_mpsmc, design_mpsmc_lines
 from .paths import ARXModel, ControlPath
 from .registry import (
     CONTROLLERS,
@@ -44,6 +44,7 @@ __all__ = [
     "Decentralized",
     "Divergence",
     "MPSMCDesign",
+    "MPSMCLinesDesign",
     "Params",
     "PathSimulator",
     "SignalResult",
@@ -51,6 +52,7 @@ __all__ = [
     "controller_names",
     "controller_needs",
     "design_mpsmc",
+    "design_mpsmc_lines",
     "get_controller",
     "make_controller",
     "model_based",

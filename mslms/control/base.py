@@ -18,9 +18,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..core.validation import check_array, check_float, check_int
 from . import kernels as K
 from .paths import ARXModel, ControlPath
-from ..core.validation import check_array, check_float, check_int
 
 
 def pfield(
@@ -127,6 +127,8 @@ _STATE_SECTIONS = (
     K.S_U,
     K.S_DH,
     K.S_PX,
+    K.S_XO,
+    K.S_XFO,
 )
 
 
@@ -218,6 +220,9 @@ class Controller:
         kp = design.get(K.S_KP)  # (M, N, L) gains of a predicted disturbance sequence, when predicting
         n_hor, order = (kp.shape[1], design[K.S_PC].shape[1]) if kp is not None else (0, 0)
         nae = getattr(self, "_n_error_lags", 0)
+        kind = getattr(self, "_predictor_kind", K.PRED_HOLD)
+        lines = kind == K.PRED_LINES  # output-disturbance law: its own gains, no ΔU state (S_EOLD, S_KZ, S_KD)
+        k2 = design[K.S_OKG].shape[0] if lines else 0
         sizes = {
             K.S_PAR: K.N_PAR,
             K.S_W: M * R * T,
@@ -232,16 +237,22 @@ class Controller:
             K.S_GAM: M * L if self.fb_law == K.FB_SMC else 0,
             K.S_S: L if self.fb_law == K.FB_SMC else 0,
             K.S_E: n,
-            K.S_EOLD: n,
+            K.S_EOLD: 0 if lines else n,
             K.S_U: M if n else 0,
-            K.S_KZ: M * (n + M) if n else 0,
-            K.S_KD: M * n,
+            K.S_KZ: M * (n + M) if n and not lines else 0,
+            K.S_KD: 0 if lines else M * n,
             K.S_A: n * n,
             K.S_B: n * M,
-            K.S_DH: n,
+            K.S_DH: L if lines else n,
             K.S_KP: M * n_hor * L,
             K.S_PC: L * order,
             K.S_PX: L * (n_hor + order),
+            K.S_KX: M * n if lines else 0,
+            K.S_KDX: M * L * k2,
+            K.S_OCS: k2,
+            K.S_OKG: k2,
+            K.S_XO: L * k2,
+            K.S_XFO: L * k2,
         }
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         for s in range(K.N_SECTIONS):
@@ -253,8 +264,9 @@ class Controller:
         ib[K.I_FF], ib[K.I_FILT], ib[K.I_FB] = self.ff_rule, int(self.filtered), self.fb_law
         ib[K.I_N], ib[K.I_NAE] = n, nae
         ib[K.I_HAS_LIM] = int(self.limits is not None)
-        ib[K.I_PRED] = getattr(self, "_predictor_kind", K.PRED_HOLD) if kp is not None else K.PRED_HOLD
+        ib[K.I_PRED] = kind if kp is not None or lines else K.PRED_HOLD
         ib[K.I_PORD], ib[K.I_HOR] = order, n_hor
+        ib[K.I_NLINE] = k2 // 2
         ib[K.I_NREFMAX] = self.watchdog.window
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
         par = self._section(K.S_PAR)

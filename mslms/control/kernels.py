@@ -25,6 +25,7 @@ I_N, I_NAE, I_HAS_LIM = 9, 10, 11  # MPSMC error-state size, its error lags, out
 I_DIV, I_DIVK, I_DIVWHY = 12, 13, 14  # divergence flag, sample index, reason code
 I_K, I_NREF, I_NREFMAX = 15, 16, 17  # samples adapted, samples in the watchdog's reference window
 I_PRED, I_PORD, I_HOR = 18, 19, 20  # MPSMC disturbance predictor: kind, order p, horizon N
+I_NLINE = 21  # MPSMC "lines" predictor: number of modelled lines K (oscillator state 2 K per sensor)
 I_OFF = 24  # offsets of the float sections start here
 
 # feedforward rules
@@ -32,8 +33,9 @@ FF_NONE, FF_LMS, FF_NLMS, FF_SMLMS1 = 0, 1, 2, 3
 # feedback laws
 FB_NONE, FB_SMC, FB_MPSMC = 0, 1, 2
 # MPSMC disturbance predictors over the horizon: eq. 26's hold, an AR predictor adapted online by NLMS,
-# a fixed linear predictor (coefficients set at design time)
-PRED_HOLD, PRED_AR, PRED_FIXED = 0, 1, 2
+# a fixed linear predictor (coefficients set at design time), and the output-disturbance (parallel-model)
+# law with an oscillator bank at known lines (a different state: see the FB_MPSMC branch of ``_output``)
+PRED_HOLD, PRED_AR, PRED_FIXED, PRED_LINES = 0, 1, 2, 3
 
 # ---- float sections ------------------------------------------------------------------------------------
 (
@@ -60,8 +62,17 @@ PRED_HOLD, PRED_AR, PRED_FIXED = 0, 1, 2
     S_KP,
     S_PC,
     S_PX,
-) = range(23)
-N_SECTIONS = 23
+    S_KX,
+    S_KDX,
+    S_OCS,
+    S_OKG,
+    S_XO,
+    S_XFO,
+) = range(29)
+N_SECTIONS = 29
+# "lines" predictor sections: S_KX (M, n) model-state gain, S_KDX (M, L, 2K) oscillator-state gain, S_OCS (K, 2)
+# cos/sin of each line's rotation, S_OKG (2K) steady-state Kalman gain, S_XO (L, 2K) oscillator prior (state),
+# S_XFO (L, 2K) its filtered estimate; S_E holds the parallel model's state X (n), S_DH (L) scratch
 N_INT = I_OFF + N_SECTIONS + 1
 
 # ---- parameter slots inside S_PAR ----------------------------------------------------------------------
@@ -95,9 +106,13 @@ def _unpack(ib, fb):
     n = ib[I_N]
     lf = L if ib[I_FILT] != 0 else 0
     mg = M if ib[I_FB] == FB_SMC else 0
-    mk = M if n > 0 else 0
-    pl = L if ib[I_PRED] != PRED_HOLD else 0
+    lines = ib[I_PRED] == PRED_LINES
+    mk = M if n > 0 and not lines else 0
+    pl = L if ib[I_PRED] != PRED_HOLD and not lines else 0
     N, p = ib[I_HOR], ib[I_PORD]
+    ml = M if lines else 0
+    ll = L if lines else 0
+    k2 = 2 * ib[I_NLINE]
     return (
         _sec(ib, fb, S_PAR),
         _sec(ib, fb, S_W).reshape((M, R, T)),
@@ -122,6 +137,12 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_KP).reshape((M if pl else 0, N if pl else 0, pl)),
         _sec(ib, fb, S_PC).reshape((pl, p if pl else 0)),
         _sec(ib, fb, S_PX).reshape((pl, N + p if pl else 0)),
+        _sec(ib, fb, S_KX).reshape((ml, n if ml else 0)),
+        _sec(ib, fb, S_KDX).reshape((ml, ll, k2)),
+        _sec(ib, fb, S_OCS).reshape((k2 // 2, 2)),
+        _sec(ib, fb, S_OKG),
+        _sec(ib, fb, S_XO).reshape((ll, k2)),
+        _sec(ib, fb, S_XFO).reshape((ll, k2)),
     )
 
 
@@ -213,6 +234,69 @@ def predict_horizon(kind, pc, px, d, mu, delta):
 
 
 @_inline
+def _lines_feedback(st, L, M, n):
+    """Output-disturbance MPSMC, feedback part (``predictor = "lines"``), into ``yfb`` (M,).
+
+    δ = e_{t-1} - ŷ_{t-1} (the measured error less the parallel model's output X[:L]) corrects each sensor's
+    oscillator prior xo_l by the steady-state Kalman gain, xf_l = xo_l + k_o (δ_l - Ho xo_l); then
+    U_t = -Kx X - Σ_l Kdx[:, l] xf_l (the horizon prediction is folded into Kdx) and xo_l <- Φo xf_l.
+    """
+    eprev, yfb, X = st[5], st[8], st[12]
+    Kx, Kdx, ocs, kg, xo, xf = st[23], st[24], st[25], st[26], st[27], st[28]
+    k2 = kg.shape[0]
+    for l in range(L):
+        v = eprev[l] - X[l]
+        for j in range(0, k2, 2):  # Ho = [1 0 1 0 ...]: the sum of the lines' cosine components
+            v -= xo[l, j]
+        for j in range(k2):
+            xf[l, j] = xo[l, j] + kg[j] * v
+    for m in range(M):
+        acc = 0.0
+        for c in range(n):
+            acc += Kx[m, c] * X[c]
+        for l in range(L):
+            for j in range(k2):
+                acc += Kdx[m, l, j] * xf[l, j]
+        yfb[m] = -acc
+    for l in range(L):  # the 2x2 rotation of each line
+        for k in range(k2 // 2):
+            c, s = ocs[k, 0], ocs[k, 1]
+            a, b = xf[l, 2 * k], xf[l, 2 * k + 1]
+            xo[l, 2 * k] = c * a - s * b
+            xo[l, 2 * k + 1] = s * a + c * b
+
+
+@_inline
+def _lines_model_step(st, L, M, n, nae):
+    """Parallel model X <- A X + B U with the feedback input really applied (U after anti-windup).
+
+    A, B of :meth:`ARXModel.error_state_space`: only the first L rows are dense, the other error and input slots
+    are shifts (U enters input slot 0), so a step costs L (n + M) multiply-adds instead of n (n + M).
+    """
+    U, A, B, X, yh = st[14], st[17], st[18], st[12], st[19]
+    for l in range(L):
+        acc = 0.0
+        for c in range(n):
+            acc += A[l, c] * X[c]
+        for c in range(M):
+            acc += B[l, c] * U[c]
+        yh[l] = acc
+    nu = (n - L * nae) // M
+    base = L * nae
+    for i in range(nu - 1, 0, -1):
+        for c in range(M):
+            X[base + i * M + c] = X[base + (i - 1) * M + c]
+    if nu > 0:
+        for c in range(M):
+            X[base + c] = U[c]
+    for i in range(nae - 1, 0, -1):
+        for c in range(L):
+            X[i * L + c] = X[(i - 1) * L + c]
+    for c in range(L):
+        X[c] = yh[c]
+
+
+@_inline
 def _output(cfg, ib, st, r, t, y_out):
     """Drive for reference row ``r[t]`` (R,) into row ``y_out[t]`` (M,)."""
     M, R, T, L, Ls, H, ff, filt, fbl, n, _, has_lim = cfg
@@ -264,6 +348,8 @@ def _output(cfg, ib, st, r, t, y_out):
             elif x < -1.0:
                 x = -1.0
             yfb[m] = -gain * x
+    elif fbl == FB_MPSMC and ib[I_PRED] == PRED_LINES:
+        _lines_feedback(st, L, M, n)
     elif fbl == FB_MPSMC:
         E, Eold, U, Kz, Kd, A, B, dh = st[12], st[13], st[14], st[15], st[16], st[17], st[18], st[19]
         ukeep = par[P_UKEEP]
@@ -329,6 +415,8 @@ def _output(cfg, ib, st, r, t, y_out):
             if sat[m] != 0.0:  # anti-windup: remember the feedback input that was really applied
                 u = min(max(y[m] - yff[m], lo), hi)
             U[m] = u
+        if ib[I_PRED] == PRED_LINES:
+            _lines_model_step(st, L, M, n, ib[I_NAE])
     for m in range(M):
         y_out[t, m] = y[m]
 
@@ -413,7 +501,7 @@ def _adapt_live(cfg, ib, st, e, t):
         alpha = par[P_ALPHA]
         for l in range(L):
             s[l] = alpha * e[t, l] + eprev[l]  # eq. 37 surface
-    elif fbl == FB_MPSMC:
+    elif fbl == FB_MPSMC and ib[I_PRED] != PRED_LINES:  # "lines": E is the parallel model, stepped in _output
         E, U = st[12], st[14]
         nu = (n - L * nae) // M
         base = L * nae

@@ -27,6 +27,10 @@ A₀, B₀ are A, B with their first L rows (the model's prediction) zeroed: the
 measurement, the other rows of E are exact shifts.  k = 1 - ``input_leak`` (1 in the paper: U is then an
 integrator, the controller has a pole at z = 1).
 
+The output-disturbance law (``predictor = "lines"``, :func:`mpsmc_lines_feedback`) has the state
+ξ_t = [X_{t-1}; xf_{t-1}]: the parallel model and, per sensor, the filtered oscillator-bank estimate
+made from e_{t-1}.
+
 Frequencies are in Hz for a sampling rate ``fs_hz``; z = exp(j 2π f / fs).  numpy/scipy only.
 """
 
@@ -36,12 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.validation import check_array, check_float, check_int
 from . import kernels as K
 from .base import Controller
 from .decentralized import Decentralized
-from .mpsmc import MPSMCDesign, design_mpsmc
+from .mpsmc import MPSMCDesign, MPSMCLinesDesign, design_mpsmc, design_mpsmc_lines
 from .paths import ARXModel, ControlPath
-from ..core.validation import check_array, check_float, check_int
 
 #: the λ grid of :func:`auto_lambda`: 1e-3 .. 1e6, four values per decade
 LAMBDA_GRID = 10.0 ** np.arange(-3.0, 6.0 + 1e-9, 0.25)
@@ -281,6 +285,43 @@ def mpsmc_feedback(design: MPSMCDesign, coefficients=None) -> StateSpace:
     return StateSpace(F=F, G=G, H=Hc, J=np.zeros((M, L)))
 
 
+def mpsmc_lines_feedback(design: MPSMCLinesDesign) -> StateSpace:
+    """The exact state space of the output-disturbance MPSMC law (``predictor = "lines"``), e (L) -> U (M).
+
+    With δ = e - C X and, per sensor, xf_l = xo_l + ko (δ_l - Ho xo_l), xo_l <- Φo xf_l, one tick is
+
+        U_t = -Kx X_{t-1} - Kdx xf_{t-1}
+        X_t = A X_{t-1} + B U_t
+        xf_t = (I - ko Ho) Φo xf_{t-1} + ko (e_t - C X_t)
+
+    (block diagonal over the sensors: Φo, Ho, ko act on each sensor's 2K oscillator states).
+
+    Parameters
+    ----------
+    design : MPSMCLinesDesign
+
+    Returns
+    -------
+    StateSpace
+        State [X_{t-1}; xf_{t-1}] (n + 2 K L, xf sensor-major), J = 0 (strictly causal).
+    """
+    A, B, C = design.A, design.B, design.C
+    n, M = B.shape
+    L = C.shape[0]
+    k2 = design.Ho.size
+    eye = np.eye(L)
+    Phib = np.kron(eye, design.Phio)
+    Hb = np.kron(eye, design.Ho[None, :])  # (L, 2K L)
+    kb = np.kron(eye, design.ko[:, None])  # (2K L, L)
+    Kdx = design.Kdx.reshape(M, L * k2)
+    Hc = np.hstack([-design.Kx, -Kdx])  # U_t as a map of ξ_t
+    FX = np.hstack([A, np.zeros((n, L * k2))]) + B @ Hc  # X_t
+    Fxf = np.hstack([np.zeros((L * k2, n)), (np.eye(L * k2) - kb @ Hb) @ Phib]) - kb @ C @ FX
+    F = np.vstack([FX, Fxf])
+    G = np.vstack([np.zeros((n, L)), kb])
+    return StateSpace(F=F, G=G, H=Hc, J=np.zeros((M, L)))
+
+
 def has_mpsmc_feedback(ctrl) -> bool:
     """True for a controller (or a decentralised set) whose feedback law is MPSMC."""
     if isinstance(ctrl, Decentralized):
@@ -292,8 +333,11 @@ def predictor_coefficients(ctrl: Controller) -> np.ndarray | None:
     """The controller's current disturbance-predictor coefficients (L, p), or None for the hold.
 
     An adaptive (``predictor = "ar"``) predictor is analysed frozen at its present coefficients: at the start
-    of a run (or after ``reset()``) those are its designed start, the hold.
+    of a run (or after ``reset()``) those are its designed start, the hold.  The ``"lines"`` law has no such
+    coefficients (ValueError; :func:`controller_feedback` handles it).
     """
+    if ctrl._ib[K.I_PRED] == K.PRED_LINES:
+        raise ValueError("predictor='lines' has no linear-predictor coefficients; use controller_feedback(ctrl)")
     if ctrl._ib[K.I_PRED] == K.PRED_HOLD:
         return None
     return ctrl._section(K.S_PC).reshape(ctrl.n_err, int(ctrl._ib[K.I_PORD])).copy()
@@ -308,6 +352,10 @@ def controller_feedback(ctrl, coefficients=None) -> StateSpace:
         raise ValueError(f"controller {getattr(ctrl, 'name', ctrl)!r} has no MPSMC feedback law")
     if isinstance(ctrl, Decentralized):
         return block_diagonal([controller_feedback(c, coefficients) for c in ctrl.controllers])
+    if isinstance(ctrl.design, MPSMCLinesDesign):
+        if coefficients is not None:
+            raise ValueError("coefficients= applies to the hold/ar predictors, not to predictor='lines'")
+        return mpsmc_lines_feedback(ctrl.design)
     c = predictor_coefficients(ctrl) if coefficients is None else coefficients
     return mpsmc_feedback(ctrl.design, c)
 
@@ -472,14 +520,15 @@ class AutoLambda:
     """What :func:`auto_lambda` picks: ``lam`` (relative, as the ``lam`` parameter), its design and loop."""
 
     lam: float
-    design: MPSMCDesign
+    design: MPSMCDesign | MPSMCLinesDesign
     analysis: LoopAnalysis
     tried: list[tuple[float, float, float]]  # (lam, spectral radius, modulus margin) per grid value tried
 
 
 def auto_lambda(model: ARXModel, alpha: float, horizon: int, fs_hz: float,
                 plant: ControlPath | ARXModel | StateSpace | None = None, coefficients=None,
-                grid=None, min_margin: float = MIN_MODULUS_MARGIN, n_freq: int = 1025) -> AutoLambda:
+                grid=None, min_margin: float = MIN_MODULUS_MARGIN, n_freq: int = 1025,
+                lines: dict | None = None) -> AutoLambda:
     """The smallest ``lam`` of ``grid`` whose loop is stable with a modulus margin >= ``min_margin``.
 
     Parameters
@@ -498,6 +547,10 @@ def auto_lambda(model: ARXModel, alpha: float, horizon: int, fs_hz: float,
         decade).
     min_margin : float
         Required modulus margin (0.5: no frequency amplified by more than 6 dB).
+    lines : dict, optional
+        Design the output-disturbance law instead (``predictor = "lines"``): the keyword arguments
+        ``lines_hz``, ``predicted`` and ``q`` of :func:`~mslms.control.mpsmc.design_mpsmc_lines` (``fs_hz`` is
+        ``fs_hz``); ``coefficients`` is then ignored.  A ``lam`` whose model-internal loop is unstable is skipped.
 
     Raises
     ------
@@ -509,10 +562,13 @@ def auto_lambda(model: ARXModel, alpha: float, horizon: int, fs_hz: float,
     tried = []
     for lam in grid:
         try:
-            d = design_mpsmc(model, alpha, horizon, float(lam))
+            if lines is None:
+                d = design_mpsmc(model, alpha, horizon, float(lam))
+            else:
+                d = design_mpsmc_lines(model, alpha, horizon, float(lam), fs_hz=fs_hz, **lines)
         except ValueError:
-            continue  # lam too small for a regular HᵀH + λI
-        ctrl = mpsmc_feedback(d, coefficients)
+            continue  # lam too small for a regular HᵀH + λI (or, lines, an unstable model-internal loop)
+        ctrl = mpsmc_feedback(d, coefficients) if lines is None else mpsmc_lines_feedback(d)
         rho = spectral_radius(plant, ctrl)
         if rho >= 1.0:
             tried.append((float(lam), rho, 0.0))

@@ -25,7 +25,9 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
     - ``"path"``: a :class:`~mslms.control.paths.ControlPath` model (filtered references, the direction of
       sliding-mode feedback, the ARX model of MPSMC when none is given);
     - ``"filtered"``: it has the ``filtered`` option (the filtered-reference choice of a scene applies);
-    - ``"model"``: an :class:`~mslms.control.paths.ARXModel` of the path (its feedback is model based).
+    - ``"model"``: an :class:`~mslms.control.paths.ARXModel` of the path (its feedback is model based);
+    - ``"lines"``: the disturbance's line frequencies, those the feedforward cancels and the control rate
+      (``lines_hz``, ``feedforward_hz``, ``fs_hz``: a model-based feedback that can predict known lines).
     """
     from dataclasses import fields
 
@@ -39,6 +41,7 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
         needs.add("filtered")
     if cls.fb_law == K.FB_MPSMC:
         needs.add("model")
+        needs.add("lines")
     return frozenset(needs)
 
 

@@ -1,4 +1,4 @@
-"""Evaluation metrics (attenuation, transmissibility, effort, convergence), usable on simulated and measured records alike.
+"""Evaluation metrics (attenuation, transmissibility, effort, convergence), for simulated and measured records.
 
 * :mod:`.tones`: per-line amplitudes by a single-bin DFT over whole periods, and their attenuation.
 * :mod:`.broadband`: band RMS from the record's FFT (Parseval), and its attenuation.

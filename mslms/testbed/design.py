@@ -172,7 +172,8 @@ class DesignReport:
         other = [f"on the {m.upper()} model: modulus margin {x.modulus_margin:.4f}"
                  + (f", spectral radius {x.spectral_radius:.6f}" if np.isfinite(x.spectral_radius) else "")
                  for m, x in self.analyses.items() if m != self.model]
-        dc = (f" (+ {a.dc_poles.size} marginal pole(s) at z = 1: the ΔU integrator on a path without DC gain)"
+        dc = (f" (+ {a.dc_poles.size} marginal pole(s) at z = 1, which the error does not see: the path has no "
+              "DC gain)"
               if a.dc_poles.size else "")
         out = [f"{self.scene}: {self.controller} feedback, lam = {self.lam:g}{' (auto)' if self.auto_lam else ''}",
                f"predicted on the identified {self.model.upper()} model: {state}, spectral radius "
@@ -252,12 +253,16 @@ def _auto_lam_scene(scene: Scene, name: str, ident, plant_model, fs: float):
         raise ValueError("--auto-lam supports controller.structure = 'multichannel' only")
     p = CONTROLLERS[name].Params(**{k: v for k, v in scene.controller.params.items()
                                     if k in {s["name"] for s in CONTROLLERS[name].Params.specs()}})
-    if getattr(p, "predictor", "hold") != "hold":
+    coefficients, lines = None, None
+    if p.predictor == "lines":  # the line set exactly as the controller builds it
+        ctrl = Testbed(scene, ident).controller(None)
+        d = (ctrl.controllers[0] if hasattr(ctrl, "controllers") else ctrl).design
+        lines = dict(lines_hz=d.lines_hz, predicted=d.predicted, q=d.q)
+    elif p.predictor != "hold":
         coefficients = np.zeros((ident.path.n_err, p.predictor_order))
         coefficients[:, 0] = 1.0  # the adaptive predictor's start
-    else:
-        coefficients = None
-    pick = la.auto_lambda(ident.arx, p.alpha, p.horizon, fs, plant=plant_model, coefficients=coefficients)
+    pick = la.auto_lambda(ident.arx, p.alpha, p.horizon, fs, plant=plant_model, coefficients=coefficients,
+                          lines=lines)
     return scene.with_controller(name, lam=pick.lam), pick.tried
 
 

@@ -22,7 +22,6 @@ import numpy as np
 from .resources import find_model, find_scene, shipped_scenes
 
 
-
 class SceneError(ValueError):
     """An invalid scene file or override; the message names the file, key, value and what is valid."""
 

@@ -156,6 +156,8 @@ class Testbed:
                 kw.setdefault("filtered", c.filtered_reference)
             if "model" in needs:
                 kw["model"] = idn.arx
+            if "lines" in needs:
+                kw |= self.line_frequencies(idn.control_hz)
             return make_controller(cls.name, self.n_refs, idn.path.n_act, idn.path.n_err, **kw)
 
         if c.structure == "decentralized":
@@ -164,6 +166,18 @@ class Testbed:
                                  f"as many of each, got {ident.path.n_act} actuators and {ident.path.n_err} sensors")
             return Decentralized([one(ident.diagonal(i)) for i in range(ident.path.n_act)])
         return one(ident)
+
+    def line_frequencies(self, control_hz: float) -> dict:
+        """The excitation's lines at the nominal shaft speed under the control-rate Nyquist frequency, Hz, and
+        those the tachometer references (which a feedforward cancels): ``lines_hz``, ``feedforward_hz``,
+        ``fs_hz`` for a controller that models known lines.  Fixed lines: a run-up or a drifting speed moves
+        them away (such scenes use an adaptive predictor)."""
+        x = self.scene.excitation
+        gen = self.excitation(control_hz * self.scene.sim.control_divider)
+        lines = [ln.freq_hz for ln in gen.lines() if 0.0 < ln.freq_hz < 0.5 * control_hz]
+        referenced = [o * x.shaft_hz for o in self.tachometer().orders]
+        ff = [f for f in lines if any(abs(f - r) <= 1e-9 * f for r in referenced)]
+        return {"lines_hz": tuple(lines), "feedforward_hz": tuple(ff), "fs_hz": float(control_hz)}
 
     # ---- runs ------------------------------------------------------------------------------------------
     def run(self, progress: bool = False) -> SimResult:

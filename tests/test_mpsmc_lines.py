@@ -1,0 +1,191 @@
+"""The output-disturbance MPSMC with an oscillator-bank line predictor (``predictor = "lines"``).
+
+- once the steady-state filter has converged on a sum of sinusoids at the modelled lines, the closed-form
+  horizon prediction Psi x equals that sum over the whole horizon, to numerical precision, with the state
+  the compiled kernel estimated from the error it measured;
+- on a signal-level plant equal to the model, a disturbance at the lines is cancelled at the predicted lines
+  (down to the lam-limited residual) while the lines the feedforward owns pass the feedback untouched;
+- the design's checks (no lines, a line outside (0, fs/2), an unstable model-internal loop, coincident lines)
+  and bad parameters are refused with one line naming the parameter.
+
+The compiled law against the plain per-sample reference loop (and block == streaming, chunked == one-shot) is
+in ``test_control_oracles`` (the ``*-lines-*`` cases); its state space in ``test_loop_analysis``.
+"""
+
+import numpy as np
+import pytest
+
+import mslms.control as mc
+from mslms.control import kernels as K
+from mslms.control.mpsmc import design_mpsmc_lines
+
+FS = 1000.0
+LINES = (37.0, 120.0, 250.0)
+
+
+def siso_model() -> mc.ARXModel:
+    """e_k = 1.5 e_{k-1} - 0.8 e_{k-2} + 0.6 u_{k-1} + 0.3 u_{k-2}: one-sample delay."""
+    return mc.ARXModel(a=np.array([[[-1.5]], [[0.8]]]), b=np.array([[[0.0]], [[0.6]], [[0.3]]]))
+
+
+def mimo_model(seed: int = 3) -> mc.ARXModel:
+    rng = np.random.default_rng(seed)
+    a = np.zeros((2, 2, 2))
+    a[0] = -1.2 * np.eye(2) + 0.05 * rng.standard_normal((2, 2))
+    a[1] = 0.5 * np.eye(2)
+    b = np.zeros((3, 2, 2))
+    b[1] = np.eye(2) + 0.2 * rng.standard_normal((2, 2))
+    b[2] = 0.3 * rng.standard_normal((2, 2))
+    return mc.ARXModel(a=a, b=b)
+
+
+def lines_signal(n: int, freqs, L: int, seed: int = 0) -> np.ndarray:
+    """(n, L) sum of sinusoids at ``freqs`` with random amplitudes and phases per sensor."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)[:, None] / FS
+    amp = rng.uniform(0.2, 1.0, (len(freqs), L))
+    ph = rng.uniform(0, 2 * np.pi, (len(freqs), L))
+    return sum(amp[k] * np.sin(2 * np.pi * f * t + ph[k]) for k, f in enumerate(freqs))
+
+
+def phasor(x: np.ndarray, f: float, n: int) -> np.ndarray:
+    k = np.arange(x.shape[0] - n, x.shape[0])
+    return 2.0 / n * (np.exp(-2j * np.pi * f / FS * k) @ x[-n:])
+
+
+def lines_ctrl(name, model, **kw):
+    params = dict(alpha=2.0, horizon=10, lam=1e-6, predictor="lines", predictor_q=1e-2, lines_hz=LINES, fs_hz=FS)
+    if name == "mpsm-lms":
+        params |= dict(taps=2, mu=0.01)
+    params |= kw
+    return mc.make_controller(name, 1, model.n_act, model.n_err, model=model, **params)
+
+
+@pytest.mark.parametrize("make", [siso_model, mimo_model])
+def test_horizon_prediction_of_a_sum_of_sinusoids_is_exact(make):
+    model = make()
+    L = model.n_err
+    ctrl = lines_ctrl("mpsmc", model, horizon=15)
+    d = ctrl.design
+    assert d.observer_radius < 0.99  # converges to 1e-13 within the record below
+    n = 4000
+    s = lines_signal(n + d.Psi.shape[0], LINES, L)
+    # the plant is the model itself: the error the parallel model does not explain is exactly s
+    res = mc.run_signal(ctrl, np.zeros(n), s[:n], path=mc.ControlPath(fir=model.impulse(600)))
+    assert not res.diverged
+    # the last output filtered with e_{n-2}: Psi[i] xf predicts s_{n-1+i}, i = 0..N
+    xf = ctrl._section(K.S_XFO).reshape(L, -1)
+    pred = xf @ d.Psi.T  # (L, N + 1)
+    np.testing.assert_allclose(pred.T, s[n - 1 : n - 1 + d.Psi.shape[0]], rtol=0, atol=1e-9 * np.abs(s).max())
+
+
+def test_steady_state_gain_is_the_riccati_fixed_point():
+    d = design_mpsmc_lines(siso_model(), 2.0, 10, 1e-3, LINES, [True] * 3, 1e-3, FS)
+    P = np.eye(d.Ho.size)
+    for _ in range(20000):
+        P = d.Phio @ (P - np.outer(P @ d.Ho, d.Ho @ P) / (d.Ho @ P @ d.Ho + 1.0)) @ d.Phio.T + 1e-3 * np.eye(P.shape[0])
+    np.testing.assert_allclose(d.ko, P @ d.Ho / (d.Ho @ P @ d.Ho + 1.0), rtol=1e-8)
+    # the closed form horizon prediction is the oscillator run forward: Psi[i] x = Ho Phi^(i+1) x
+    x = np.random.default_rng(1).standard_normal(d.Ho.size)
+    for i in range(d.Psi.shape[0]):
+        x = d.Phio @ x
+        assert d.Psi[i] @ np.linalg.matrix_power(d.Phio, -(i + 1)) @ x == pytest.approx(d.Ho @ x, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("make", [siso_model, mimo_model])
+def test_predicted_lines_cancelled_feedforward_lines_left_alone(make):
+    model = make()
+    L = model.n_err
+    path = mc.ControlPath(fir=model.impulse(600))
+    owned = (120.0,)
+    # zero reference: the LMS gives nothing, what is left at its line is what the feedback leaves to it
+    ctrl = lines_ctrl("mpsm-lms", model, feedforward_hz=owned, filtered=True, path=path)
+    assert ctrl.design.predicted.tolist() == [True, False, True]
+    n, win = 6000, 1000
+    d = lines_signal(n, LINES, L, seed=4)
+    res = mc.run_signal(ctrl, np.zeros((n, 1)), d, path=path)
+    assert not res.diverged
+    for f in LINES:
+        ratio = np.abs(phasor(res.e, f, win)) / np.abs(phasor(d, f, win))
+        if f in owned:
+            np.testing.assert_allclose(ratio, 1.0, atol=1e-6)
+        else:
+            assert np.all(ratio < 1e-4), (f, ratio)
+    # the same lines with a real reference at the owned line: the LMS takes it down too
+    r = np.column_stack([np.sin(2 * np.pi * owned[0] / FS * np.arange(n))])
+    ctrl.reset()
+    res = mc.run_signal(ctrl, r, d, path=path)
+    assert not res.diverged
+    assert np.all(np.abs(phasor(res.e, owned[0], win)) < 0.1 * np.abs(phasor(d, owned[0], win)))
+    # mpsmc has no feedforward: feedforward_hz is ignored, every line is predicted
+    assert lines_ctrl("mpsmc", model, feedforward_hz=owned).design.predicted.all()
+
+
+def test_lam_sets_the_residual():
+    model = siso_model()
+    path = mc.ControlPath(fir=model.impulse(600))
+    n = 5000
+    d = lines_signal(n, LINES, 1, seed=2)
+    worst = []
+    for lam in (1e-2, 1e-4):
+        res = mc.run_signal(lines_ctrl("mpsmc", model, lam=lam), np.zeros(n), d, path=path)
+        worst.append(max(abs(phasor(res.e, f, 1000)[0]) / abs(phasor(d, f, 1000)[0]) for f in LINES))
+    assert worst[1] < 0.05 * worst[0]
+
+
+def test_watchdog_and_limits_still_work():
+    model = siso_model()
+    path = mc.ControlPath(fir=-model.impulse(600))  # the wrong sign: the loop runs away
+    ctrl = lines_ctrl("mpsmc", model, lam=1e-3)
+    n = 4000
+    d = lines_signal(n, LINES, 1) + 0.01 * np.random.default_rng(0).standard_normal((n, 1))
+    res = mc.run_signal(ctrl, np.zeros(n), d, path=path)
+    assert res.diverged and np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.e))
+    ctrl = mc.make_controller("mpsmc", 1, 1, 1, model=model, limit=0.05, predictor="lines", lines_hz=LINES,
+                              fs_hz=FS, horizon=10, lam=1e-3, predictor_q=1e-2)
+    res = mc.run_signal(ctrl, np.zeros(n), d, path=mc.ControlPath(fir=model.impulse(600)))
+    assert not res.diverged and np.max(np.abs(res.y)) <= 0.05
+    ctrl.reset()
+    assert not np.any(ctrl._section(K.S_E)) and not np.any(ctrl._section(K.S_XO))
+
+
+# ---- refusals --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        (dict(lines_hz=None), "needs lines_hz"),
+        (dict(fs_hz=None), "needs fs_hz"),
+        (dict(lines_hz=(37.0, 500.0)), "lines_hz has 500 Hz outside"),
+        (dict(lines_hz=(0.0, 37.0)), "lines_hz has 0 Hz outside"),
+        (dict(lines_hz=(37.0, np.nan)), "finite"),
+        (dict(predictor_q=0.0), "predictor_q must be"),
+        (dict(predictor_q=-1.0), "predictor_q must be"),
+        (dict(predictor="lines2"), "predictor must be one of 'hold', 'ar', 'lines'"),
+    ],
+)
+def test_bad_lines_input_is_refused_in_one_line(kw, match):
+    with pytest.raises(ValueError, match=match) as exc:
+        lines_ctrl("mpsmc", siso_model(), **kw)
+    assert "\n" not in str(exc.value)
+
+
+def test_unstable_model_loop_says_increase_horizon_or_lam():
+    nmp = mc.ARXModel(a=np.array([[[-0.5]]]), b=np.array([[[0.0]], [[1.0]], [[-2.0]]]))  # zero at z = 2
+    with pytest.raises(ValueError, match=r"horizon=2 with lam=1e-08 .* increase horizon or lam") as exc:
+        lines_ctrl("mpsmc", nmp, horizon=2, lam=1e-8)
+    assert "\n" not in str(exc.value)
+    assert lines_ctrl("mpsmc", nmp, horizon=2, lam=10.0).design.model_radius < 1.0
+
+
+def test_coincident_lines_are_merged_or_refused():
+    ctrl = lines_ctrl("mpsmc", siso_model(), lines_hz=(120.0, 37.0, 120.0))
+    assert ctrl.design.lines_hz.tolist() == [37.0, 120.0]
+    with pytest.raises(ValueError, match="lines_hz cannot be tracked") as exc:
+        design_mpsmc_lines(siso_model(), 2.0, 10, 1e-3, (120.0, 120.0), [True, True], 1e-3, FS)
+    assert "\n" not in str(exc.value)
+
+
+def test_specs_list_the_new_choice():
+    specs = {s["name"]: s for s in mc.get_controller("mpsm-lms").Params.specs()}
+    assert specs["predictor"]["choices"] == ("hold", "ar", "lines")
+    assert specs["predictor_q"]["default"] == 1e-6
