@@ -142,8 +142,10 @@ def _cmd_transmissibility(args) -> int:
 
         figures = [write_transmissibility_figure(data, out / "transmissibility.png")]
     f = np.asarray(data["freq_hz"])
-    print(f"{scene.name}: transmissibility, controller {data['controller']}"
-          + ("  ** DIVERGED" if data["diverged"] else ""))
+    print(
+        f"{scene.name}: transmissibility, controller {data['controller']}"
+        + ("  ** DIVERGED" if data["diverged"] else "")
+    )
     print(f"{'path':<32}{'unit':<18}{'peak passive':>14}{'at Hz':>9}")
     for label, p in data["paths"].items():
         mag = np.asarray(p["passive"])
@@ -161,16 +163,31 @@ def _cmd_identify(args) -> int:
     plant, ident, lin = Testbed(scene).identify_and_linearize()
     out = Path(args.out)
     with atomic_path(out / "identification.npz") as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(fh, fir=ident.path.fir, arx_a=ident.arx.a, arx_b=ident.arx.b, A=lin["A"], B=lin["B"],
-                            C=lin["C"], D=lin["D"], control_hz=ident.control_hz, physics_hz=1.0 / plant.dt)
+        np.savez_compressed(
+            fh,
+            fir=ident.path.fir,
+            arx_a=ident.arx.a,
+            arx_b=ident.arx.b,
+            A=lin["A"],
+            B=lin["B"],
+            C=lin["C"],
+            D=lin["D"],
+            control_hz=ident.control_hz,
+            physics_hz=1.0 / plant.dt,
+        )
     summary = {
-        "scene": scene.name, "control_hz": ident.control_hz, "fir_taps": ident.path.n_taps,
+        "scene": scene.name,
+        "control_hz": ident.control_hz,
+        "fir_taps": ident.path.n_taps,
         "arx_orders": [int(ident.arx.a.shape[0]), int(ident.arx.b.shape[0])],
         "fir_fit_db": dict(zip(plant.error_names, ident.fir_fit_db.round(2).tolist(), strict=True)),
         "arx_fit_db": dict(zip(plant.error_names, ident.arx_fit_db.round(2).tolist(), strict=True)),
-        "linearization": {"max_abs_eig": lin["max_abs_eig"], "stable": lin["max_abs_eig"] < 1.0,
-                          "fit_db": dict(zip(plant.error_names, np.round(lin["fit_db"], 2).tolist(), strict=True)),
-                          "modes": lin["modes"]},
+        "linearization": {
+            "max_abs_eig": lin["max_abs_eig"],
+            "stable": lin["max_abs_eig"] < 1.0,
+            "fit_db": dict(zip(plant.error_names, np.round(lin["fit_db"], 2).tolist(), strict=True)),
+            "modes": lin["modes"],
+        },
     }
     write_json(out / "identification.json", summary)
     figures = []
@@ -183,8 +200,10 @@ def _cmd_identify(args) -> int:
     for i, sname in enumerate(plant.error_names):
         print(f"{sname:<14}{ident.fir_fit_db[i]:>8.1f}{ident.arx_fit_db[i]:>8.1f}{lin['fit_db'][i]:>15.1f}")
     stable = "stable" if lin["max_abs_eig"] < 1 else "UNSTABLE"
-    print(f"linearisation: max |eig| = {lin['max_abs_eig']:.6f} ({stable}); modes (Hz): "
-          + ", ".join(f"{m['freq_hz']:.1f}" for m in lin["modes"]))
+    print(
+        f"linearisation: max |eig| = {lin['max_abs_eig']:.6f} ({stable}); modes (Hz): "
+        + ", ".join(f"{m['freq_hz']:.1f}" for m in lin["modes"])
+    )
     print(f"\nwrote {out / 'identification.json'}, {out / 'identification.npz'} and {len(figures)} figure(s)")
     return 0
 
@@ -199,8 +218,10 @@ def _cmd_design(args) -> int:
     check_mpsmc(scene.controller.name)
     report = design_scene(scene, auto_lam=args.auto_lam)
     if args.auto_lam:
-        print(f"auto lam: {report.lam:g} (smallest of 1e-3 .. 1e6, 4 per decade, with a stable loop and "
-              f"modulus margin >= 0.5 on the identified {report.model.upper()} model)")
+        print(
+            f"auto lam: {report.lam:g} (smallest of 1e-3 .. 1e6, 4 per decade, with a stable loop and "
+            f"modulus margin >= 0.5 on the identified {report.model.upper()} model)"
+        )
     out = Path(args.out)
     write_json(out / "design.json", report.to_dict())
     figures = []
@@ -223,8 +244,14 @@ def _cmd_view(args) -> int:
     if args.replay is not None and not Path(args.replay).exists():
         raise UsageError(f"--replay {args.replay}: no such folder")
     try:
-        return run_view(args.scene, controller=args.controller, host=args.host, port=args.port, replay=args.replay,
-                        overrides=[parse_override(s) for s in args.set])
+        return run_view(
+            args.scene,
+            controller=args.controller,
+            host=args.host,
+            port=args.port,
+            replay=args.replay,
+            overrides=[parse_override(s) for s in args.set],
+        )
     except PortInUseError as exc:
         raise UsageError(str(exc)) from None
 
@@ -254,8 +281,13 @@ def _cmd_list(args) -> int:
 
 def _common(p, default_out: str) -> None:
     p.add_argument("--out", default=default_out, help=f"output folder (default: {default_out})")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a scene value, e.g. --set controller.mu=0.01 (repeatable)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a scene value, e.g. --set controller.mu=0.01 (repeatable)",
+    )
     p.add_argument("--strict", action="store_true", help="exit with code 3 when a controller diverged")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -283,8 +315,11 @@ def build_parser() -> argparse.ArgumentParser:
     pr.set_defaults(func=_cmd_run)
     pc = sub.add_parser("compare", help="run a scene with several controllers: one table, overlay plots")
     pc.add_argument("scene")
-    pc.add_argument("--controllers", default="off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms",
-                    help="comma-separated controller names (default: off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms)")
+    pc.add_argument(
+        "--controllers",
+        default="off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms",
+        help="comma-separated controller names (default: off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms)",
+    )
     _common(pc, "results/compare")
     pc.set_defaults(func=_cmd_compare)
     pt = sub.add_parser("transmissibility", help="H1 transmissibility, passive and controlled")
@@ -299,22 +334,32 @@ def build_parser() -> argparse.ArgumentParser:
     pd = sub.add_parser("design", help="predict the MPSMC feedback loop: stability, sensitivity, change per line")
     pd.add_argument("scene")
     pd.add_argument("--controller", help="mpsmc or mpsm-lms (default: the scene's controller)")
-    pd.add_argument("--auto-lam", action="store_true",
-                    help="use the smallest lam with a stable loop and modulus margin >= 0.5 (printed)")
+    pd.add_argument(
+        "--auto-lam",
+        action="store_true",
+        help="use the smallest lam with a stable loop and modulus margin >= 0.5 (printed)",
+    )
     pd.add_argument("--out", default="results/design", help="output folder (default: results/design)")
-    pd.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="override a scene value, e.g. --set controller.lam=100 (repeatable)")
+    pd.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a scene value, e.g. --set controller.lam=100 (repeatable)",
+    )
     pd.add_argument("--no-figures", action="store_true", help="skip the PNG figure")
     pd.set_defaults(func=_cmd_design)
     pv = sub.add_parser("view", help="interactive 3D viewer in the browser (viser): live simulation or --replay")
     pv.add_argument("scene", nargs="?", help="scene file (not needed with --replay)")
     pv.add_argument("--controller", help="initial controller (off or a registered name)")
     pv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
-    pv.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port); a busy port "
-                    "is an error")
+    pv.add_argument(
+        "--port", type=int, default=8080, help="port (default 8080; 0 = any free port); a busy port is an error"
+    )
     pv.add_argument("--replay", metavar="DIR", help="play back a saved `mslms run` result instead of simulating")
-    pv.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="override a scene value (repeatable)")
+    pv.add_argument(
+        "--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a scene value (repeatable)"
+    )
     pv.set_defaults(func=_cmd_view)
     pl = sub.add_parser("list", help="list scenes, models and controllers (with their parameters)")
     pl.set_defaults(func=_cmd_list)

@@ -543,8 +543,7 @@ def eq24_prediction_gains(A, B, n_err: int, alpha: float, N: int, lam_rel: float
 
 
 # ---- the output-disturbance law with an oscillator bank ("lines"), from its definition ------------------
-def lines_design(a, b, has_ff: bool, *, alpha, horizon, lam, lines_hz, fs_hz, predictor_q, feedforward_hz=None,
-                 **_):
+def lines_design(a, b, has_ff: bool, *, alpha, horizon, lam, lines_hz, fs_hz, predictor_q, feedforward_hz=None, **_):
     """Gains of the "lines" law from the ARX coefficients ``a``, ``b``, by simulating the model.
 
     Phiy and Gamma are built column by column from the model's free and forced responses, the first move
@@ -592,5 +591,6 @@ def lines_design(a, b, has_ff: bool, *, alpha, horizon, lam, lines_hz, fs_hz, pr
         if done:
             break
     ko = P @ Ho / (Ho @ P @ Ho + 1.0)
-    return dict(A=A, B=B, n_error_lags=nae, Kx=first @ Sop @ Phiy, Kdd=first @ Sop, Phio=Phio, ko=ko,
-                Hp=Ho * np.repeat(mask, 2))
+    return dict(
+        A=A, B=B, n_error_lags=nae, Kx=first @ Sop @ Phiy, Kdd=first @ Sop, Phio=Phio, ko=ko, Hp=Ho * np.repeat(mask, 2)
+    )

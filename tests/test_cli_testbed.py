@@ -195,8 +195,20 @@ def test_list_prints_scenes_models_controllers(capsys):
 
 def test_run_finds_a_shipped_scene_by_name_and_controller_overrides_apply_to_it(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no scenes/ folder here: the name is the shipped scene's
-    args = ["run", "bench_strut", "--controller", "mpsmc", "--set", "controller.lam=50", "--set", "sim.on_s=0.2",
-            "--out", "r", "--no-figures", "--no-progress"]
+    args = [
+        "run",
+        "bench_strut",
+        "--controller",
+        "mpsmc",
+        "--set",
+        "controller.lam=50",
+        "--set",
+        "sim.on_s=0.2",
+        "--out",
+        "r",
+        "--no-figures",
+        "--no-progress",
+    ]
     assert main(args) == 0
     saved = json.loads((tmp_path / "r" / "scene.json").read_text())
     assert saved["scene"]["name"] == "bench_strut"

@@ -21,8 +21,7 @@ from mslms.testbed.testbed import simulate
 REPO = Path(__file__).resolve().parents[1]
 BENCH = str(REPO / "scenes" / "bench_strut.toml")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-SHORT = {"sim.off_s": 0.4, "sim.on_s": 0.6, "identification.duration_s": 0.3,
-         "identification.fir_taps": 64}
+SHORT = {"sim.off_s": 0.4, "sim.on_s": 0.6, "identification.duration_s": 0.3, "identification.fir_taps": 64}
 
 
 def _sets(extra: dict | None = None) -> list[str]:
@@ -46,8 +45,9 @@ def test_design_writes_json_and_figure_and_predicts_the_run(tmp_path, capsys):
     assert f[0] == 0.0 and f[-1] == pytest.approx(data["control_hz"] / 2)
     # the run of the same scene measures what the design predicted, line by line
     run = tmp_path / "r"
-    assert main(["run", BENCH, "--controller", "mpsmc", "--out", str(run), "--no-figures", "--no-progress",
-                 *_sets()]) == 0
+    assert (
+        main(["run", BENCH, "--controller", "mpsmc", "--out", str(run), "--no-figures", "--no-progress", *_sets()]) == 0
+    )
     tones = {t["label"]: t for t in json.loads((run / "summary.json").read_text())["tones"]}
     m = data["prediction_model"]
     biggest = max(line["control_off_amplitude"]["foot_force:z"] for line in data["lines"])
@@ -60,8 +60,9 @@ def test_design_writes_json_and_figure_and_predicts_the_run(tmp_path, capsys):
 
 def test_design_auto_lam(tmp_path, capsys):
     out = tmp_path / "d"
-    assert main(["design", BENCH, "--controller", "mpsmc", "--auto-lam", "--no-figures", "--out", str(out),
-                 *_sets()]) == 0
+    assert (
+        main(["design", BENCH, "--controller", "mpsmc", "--auto-lam", "--no-figures", "--out", str(out), *_sets()]) == 0
+    )
     first = capsys.readouterr().out.splitlines()[0]
     assert first.startswith("auto lam: ")
     data = json.loads((out / "design.json").read_text())

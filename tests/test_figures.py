@@ -31,8 +31,13 @@ def _lines() -> list[tuple[str, float]]:
     return out
 
 
-def synthetic_result(controller: str = "fxlms", residual: float = 0.1, diverge_at_s: float | None = None,
-                     weights: bool = True, seed: int = 0) -> SimResult:
+def synthetic_result(
+    controller: str = "fxlms",
+    residual: float = 0.1,
+    diverge_at_s: float | None = None,
+    weights: bool = True,
+    seed: int = 0,
+) -> SimResult:
     """Two sensors, two actuators: the tones fall to ``residual`` of their level after switch-on."""
     rng = np.random.default_rng(seed)
     n_off, n_on = 2000, 4000
@@ -40,8 +45,16 @@ def synthetic_result(controller: str = "fxlms", residual: float = 0.1, diverge_a
     t = np.arange(n) / FS
     lines = _lines()
     amps = np.array([0.2, 1.0, 0.2, 0.15, 0.5, 0.15, 0.05, 0.2, 0.05])
-    tone = np.stack([sum(a * np.cos(2 * np.pi * f * t + 0.7 * i + j) for i, ((_, f), a) in
-                         enumerate(zip(lines, amps, strict=True))) for j in range(2)], axis=1)
+    tone = np.stack(
+        [
+            sum(
+                a * np.cos(2 * np.pi * f * t + 0.7 * i + j)
+                for i, ((_, f), a) in enumerate(zip(lines, amps, strict=True))
+            )
+            for j in range(2)
+        ],
+        axis=1,
+    )
     gain = np.ones(n)
     gain[n_off:] = residual + (1 - residual) * np.exp(-(t[n_off:] - t[n_off]) / 0.05)
     error = tone * gain[:, None] + 1e-3 * rng.standard_normal((n, 2))
@@ -58,14 +71,31 @@ def synthetic_result(controller: str = "fxlms", residual: float = 0.1, diverge_a
     div = None if diverge_at_s is None else n_off + round(diverge_at_s * FS)
     return SimResult(
         scene=scene_from_mapping({"scene": {"name": "synthetic_box"}, "excitation": {"shaft_hz": SHAFT}}),
-        controller=controller, controller_info={}, physics_hz=2 * FS, control_hz=FS, n_off=n_off,
-        error=error, drive=drive, monitor=np.zeros((n, 1)), record_divider=1,
-        reference=np.zeros((n, 6)), excitation_n=np.zeros(n), shaft_hz=np.full(n, SHAFT),
-        weights=w, weight_index=w_index, divergence_index=div,
+        controller=controller,
+        controller_info={},
+        physics_hz=2 * FS,
+        control_hz=FS,
+        n_off=n_off,
+        error=error,
+        drive=drive,
+        monitor=np.zeros((n, 1)),
+        record_divider=1,
+        reference=np.zeros((n, 6)),
+        excitation_n=np.zeros(n),
+        shaft_hz=np.full(n, SHAFT),
+        weights=w,
+        weight_index=w_index,
+        divergence_index=div,
         divergence_reason=None if div is None else "weight norm above the limit",
-        error_names=["foot_fl_acc", "foot_rr_acc"], actuator_names=["strut_fl", "strut_rr"],
-        monitor_names=["case_acc"], reference_labels=[f"r{i}" for i in range(6)], lines=lines,
-        drive_limits=(-5.0, 5.0), identification_fit_db=None, wall_s=1.0, loop_wall_s=0.5,
+        error_names=["foot_fl_acc", "foot_rr_acc"],
+        actuator_names=["strut_fl", "strut_rr"],
+        monitor_names=["case_acc"],
+        reference_labels=[f"r{i}" for i in range(6)],
+        lines=lines,
+        drive_limits=(-5.0, 5.0),
+        identification_fit_db=None,
+        wall_s=1.0,
+        loop_wall_s=0.5,
     )
 
 
@@ -85,11 +115,20 @@ def synthetic_identification(seed: int = 1) -> PathIdentification:
             e[:, l] += np.convolve(u[:, m], h[l, m])[:n]
     e += 0.05 * rng.standard_normal((n, L))
     n_fit = 2250
-    fir_db = 10 * np.log10(np.sum((0.05 * rng.standard_normal((n - n_fit, L))) ** 2, axis=0)
-                           / np.sum(e[n_fit:] ** 2, axis=0))
+    fir_db = 10 * np.log10(
+        np.sum((0.05 * rng.standard_normal((n - n_fit, L))) ** 2, axis=0) / np.sum(e[n_fit:] ** 2, axis=0)
+    )
     arx = ARXModel(a=np.zeros((1, L, L)), b=h[:, :, :2].transpose(2, 0, 1).copy())
-    return PathIdentification(path=ControlPath(fir=h), arx=arx, fir_fit_db=fir_db, arx_fit_db=fir_db + 3.0,
-                              drive=u, error=e, n_fit=n_fit, control_hz=FS)
+    return PathIdentification(
+        path=ControlPath(fir=h),
+        arx=arx,
+        fir_fit_db=fir_db,
+        arx_fit_db=fir_db + 3.0,
+        drive=u,
+        error=e,
+        n_fit=n_fit,
+        control_hz=FS,
+    )
 
 
 def assert_pngs(paths, out_dir: Path, names: list[str], min_kb: float = 15.0) -> None:
@@ -125,9 +164,11 @@ def test_run_figures_without_weights(tmp_path):
 
 
 def test_compare_figures(tmp_path):
-    results = {"fxlms": synthetic_result("fxlms", 0.1),
-               "nlms": synthetic_result("nlms", 0.3, seed=2),
-               "mpsmc": synthetic_result("mpsmc", 0.8, diverge_at_s=0.5, seed=3)}
+    results = {
+        "fxlms": synthetic_result("fxlms", 0.1),
+        "nlms": synthetic_result("nlms", 0.3, seed=2),
+        "mpsmc": synthetic_result("mpsmc", 0.8, diverge_at_s=0.5, seed=3),
+    }
     summaries = {k: summarize(r) for k, r in results.items()}
     paths = write_compare_figures(results, summaries, tmp_path)
     assert_pngs(paths, tmp_path, ["compare_spectra.png", "compare_tones.png"])
@@ -140,12 +181,18 @@ def test_transmissibility_figure(tmp_path):
     wn, z = 2 * np.pi * 180.0, 0.015
     w = 2 * np.pi * f
     passive = np.abs((wn**2 + 2j * z * wn * w) / (wn**2 - w**2 + 2j * z * wn * w))
-    controlled = passive / (1 + 30.0 * np.exp(-((f - 930.0) / 60.0) ** 2))
-    data = {"freq_hz": f.tolist(),
-            "paths": {"mesh force → foot fl": {"passive": passive.tolist(), "controlled": controlled.tolist(),
-                                                 "unit": "(m/s²)/N"},
-                      "mesh force → foot rr": {"passive": (0.5 * passive).tolist(), "controlled": None,
-                                                 "unit": "(m/s²)/N"}}}
+    controlled = passive / (1 + 30.0 * np.exp(-(((f - 930.0) / 60.0) ** 2)))
+    data = {
+        "freq_hz": f.tolist(),
+        "paths": {
+            "mesh force → foot fl": {
+                "passive": passive.tolist(),
+                "controlled": controlled.tolist(),
+                "unit": "(m/s²)/N",
+            },
+            "mesh force → foot rr": {"passive": (0.5 * passive).tolist(), "controlled": None, "unit": "(m/s²)/N"},
+        },
+    }
     out = write_transmissibility_figure(data, tmp_path / "transmissibility.png")
     assert_pngs([out], tmp_path, ["transmissibility.png"])
 
@@ -164,6 +211,11 @@ def test_plot_modules_import_matplotlib_only_inside_functions():
     for mod in (rf, cf, ff):
         tree = ast.parse(Path(mod.__file__).read_text())
         for node in tree.body:  # top-level statements only; imports inside functions are fine
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
             assert not any(n.split(".")[0] == "matplotlib" for n in names), f"{mod.__name__} imports {names}"

@@ -26,8 +26,10 @@ FORBIDDEN = {
 @pytest.mark.parametrize("package", list(FORBIDDEN))
 def test_import_loads_no_forbidden_module(package):
     mods = FORBIDDEN[package]
-    code = (f"import sys, {package}; bad = [m for m in {mods!r} if m in sys.modules "
-            "or any(k.startswith(m + '.') for k in sys.modules)]; print(','.join(bad))")
+    code = (
+        f"import sys, {package}; bad = [m for m in {mods!r} if m in sys.modules "
+        "or any(k.startswith(m + '.') for k in sys.modules)]; print(','.join(bad))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "", f"import {package} loaded: {out.stdout.strip()}"
@@ -57,9 +59,11 @@ def test_no_import_cycles_between_packages():
     """Package-level graph (mslms.X -> mslms.Y when a module of X imports one of Y), lazy imports included:
     it must be acyclic, so the layers can be read bottom up."""
     files = {p: ".".join(p.relative_to(REPO).with_suffix("").parts) for p in (REPO / "mslms").rglob("*.py")}
+
     def package(mod: str) -> str:
         parts = mod.split(".")
         return ".".join(parts[:2]) if len(parts) > 1 else parts[0]
+
     graph: dict[str, set[str]] = {}
     for path, mod in files.items():
         mod = mod.removesuffix(".__init__")
@@ -72,7 +76,7 @@ def test_no_import_cycles_between_packages():
 
     def visit(n):
         if n in stack:
-            raise AssertionError("import cycle: " + " -> ".join([*stack[stack.index(n):], n]))
+            raise AssertionError("import cycle: " + " -> ".join([*stack[stack.index(n) :], n]))
         if n in seen:
             return
         stack.append(n)

@@ -41,8 +41,17 @@ def own_path(model: mc.ARXModel, taps: int = 400) -> mc.ControlPath:
 
 
 def mpsmc(model, lam, **kw):
-    return mc.make_controller("mpsmc", 1, model.n_act, model.n_err, model=model, path=own_path(model), lam=lam,
-                              watchdog=mc.Watchdog(growth_db=200.0), **kw)
+    return mc.make_controller(
+        "mpsmc",
+        1,
+        model.n_act,
+        model.n_err,
+        model=model,
+        path=own_path(model),
+        lam=lam,
+        watchdog=mc.Watchdog(growth_db=200.0),
+        **kw,
+    )
 
 
 def drives(ctrl, e: np.ndarray) -> np.ndarray:
@@ -226,9 +235,21 @@ LINES = (37.0, 120.0, 250.0)
 
 def lines_mpsmc(model, name="mpsmc", **kw):
     extra = dict(taps=2, mu=0.01, filtered=True) if name == "mpsm-lms" else {}
-    return mc.make_controller(name, 1, model.n_act, model.n_err, model=model, path=own_path(model),
-                              predictor="lines", lines_hz=LINES, fs_hz=FS, predictor_q=1e-3, horizon=8,
-                              watchdog=mc.Watchdog(growth_db=200.0), **(extra | kw))
+    return mc.make_controller(
+        name,
+        1,
+        model.n_act,
+        model.n_err,
+        model=model,
+        path=own_path(model),
+        predictor="lines",
+        lines_hz=LINES,
+        fs_hz=FS,
+        predictor_q=1e-3,
+        horizon=8,
+        watchdog=mc.Watchdog(growth_db=200.0),
+        **(extra | kw),
+    )
 
 
 @pytest.mark.parametrize("make", [siso_model, mimo_model])
@@ -274,7 +295,8 @@ def test_lines_sensitivity_matches_signal_level_loop(make):
 
 def test_auto_lambda_designs_the_lines_law():
     model = siso_model()
-    pick = la.auto_lambda(model, 2.0, 8, FS, grid=[1e-4, 1e-3, 1e-2, 1e-1],
-                          lines=dict(lines_hz=LINES, predicted=[True] * 3, q=1e-3))
+    pick = la.auto_lambda(
+        model, 2.0, 8, FS, grid=[1e-4, 1e-3, 1e-2, 1e-1], lines=dict(lines_hz=LINES, predicted=[True] * 3, q=1e-3)
+    )
     assert pick.analysis.stable and pick.analysis.modulus_margin >= 0.5
     assert hasattr(pick.design, "Kdx")

@@ -141,8 +141,20 @@ def test_watchdog_and_limits_still_work():
     d = lines_signal(n, LINES, 1) + 0.01 * np.random.default_rng(0).standard_normal((n, 1))
     res = mc.run_signal(ctrl, np.zeros(n), d, path=path)
     assert res.diverged and np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.e))
-    ctrl = mc.make_controller("mpsmc", 1, 1, 1, model=model, limit=0.05, predictor="lines", lines_hz=LINES,
-                              fs_hz=FS, horizon=10, lam=1e-3, predictor_q=1e-2)
+    ctrl = mc.make_controller(
+        "mpsmc",
+        1,
+        1,
+        1,
+        model=model,
+        limit=0.05,
+        predictor="lines",
+        lines_hz=LINES,
+        fs_hz=FS,
+        horizon=10,
+        lam=1e-3,
+        predictor_q=1e-2,
+    )
     res = mc.run_signal(ctrl, np.zeros(n), d, path=mc.ControlPath(fir=model.impulse(600)))
     assert not res.diverged and np.max(np.abs(res.y)) <= 0.05
     ctrl.reset()

@@ -32,13 +32,17 @@ def _run(cmd, cwd, env=None, timeout=300):
 @pytest.mark.slow
 def test_wheel_installs_into_a_fresh_venv_and_runs_a_shipped_scene(tmp_path):
     dist = tmp_path / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(dist), str(REPO)],
-         cwd=tmp_path)
+    _run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(dist), str(REPO)],
+        cwd=tmp_path,
+    )
     wheel = next(dist.glob("mslms-*.whl"))
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", str(venv)], cwd=tmp_path)
     py = venv / "bin" / "python"
-    site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=tmp_path).strip())
+    site = Path(
+        _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=tmp_path).strip()
+    )
     # the dependencies (mujoco, numba, ...) come from this environment, after the new one's own site-packages,
     # so that `mslms` itself can only be the wheel's (this environment has the project installed editable)
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
@@ -52,14 +56,20 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_a_shipped_scene(tmp_path):
     listing = _run([str(mslms), "list"], cwd=empty, env=env)
     for name in ("bench_strut", "gearbox_mesh", "gearbox_realistic", "gearbox_runup"):
         assert name in listing
-    _run([str(mslms), "run", "bench_strut", "--out", "x", "--set", "sim.on_s=0.3", "--no-figures", "--no-progress"],
-         cwd=empty, env=env)
+    _run(
+        [str(mslms), "run", "bench_strut", "--out", "x", "--set", "sim.on_s=0.3", "--no-figures", "--no-progress"],
+        cwd=empty,
+        env=env,
+    )
     summary = json.loads((empty / "x" / "summary.json").read_text())
     assert summary["scene"] == "bench_strut" and not summary["diverged"]
     # a scene of one's own beside no models folder: its model is the shipped one of that name
     mine = (REPO / "scenes" / "bench_strut.toml").read_text()
     assert 'model = "models/bench_strut.xml"' in mine
     (empty / "mine.toml").write_text(mine)
-    _run([str(mslms), "run", "./mine.toml", "--out", "y", "--set", "sim.on_s=0.2", "--no-figures", "--no-progress"],
-         cwd=empty, env=env)
+    _run(
+        [str(mslms), "run", "./mine.toml", "--out", "y", "--set", "sim.on_s=0.2", "--no-figures", "--no-progress"],
+        cwd=empty,
+        env=env,
+    )
     assert (empty / "y" / "summary.json").is_file()

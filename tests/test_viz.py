@@ -25,7 +25,8 @@ from mslms.viz import convert as cv  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "gearbox_mesh.toml"
 CHROMIUM = shutil.which("chromium-headless-shell") or (
-    "/usr/lib/chromium/chromium-headless-shell" if Path("/usr/lib/chromium/chromium-headless-shell").exists() else None)
+    "/usr/lib/chromium/chromium-headless-shell" if Path("/usr/lib/chromium/chromium-headless-shell").exists() else None
+)
 
 
 def close(a, b, tol=1e-9):
@@ -83,9 +84,14 @@ def test_every_geom_type_has_a_mesh_of_its_size(toy):
         assert v.ndim == 2 and v.shape[1] == 3 and f.shape[1] == 3 and f.max() < len(v)
         ext = v.max(axis=0) - v.min(axis=0)
         sx, sy, sz = s.size
-        expect = {"box": (2 * sx, 2 * sy, 2 * sz), "cylinder": (2 * sx, 2 * sx, 2 * sy),
-                  "capsule": (2 * sx, 2 * sx, 2 * sy + 2 * sx), "sphere": (2 * sx,) * 3,
-                  "ellipsoid": (2 * sx, 2 * sy, 2 * sz), "plane": (2 * sx, 2 * sy, 1e-3)}.get(s.kind)
+        expect = {
+            "box": (2 * sx, 2 * sy, 2 * sz),
+            "cylinder": (2 * sx, 2 * sx, 2 * sy),
+            "capsule": (2 * sx, 2 * sx, 2 * sy + 2 * sx),
+            "sphere": (2 * sx,) * 3,
+            "ellipsoid": (2 * sx, 2 * sy, 2 * sz),
+            "plane": (2 * sx, 2 * sy, 1e-3),
+        }.get(s.kind)
         if expect is not None:
             close(ext, expect, 2e-2)
 
@@ -158,6 +164,34 @@ def test_sensor_sites_and_arrows():
     close(pts[:, 1] - pts[:, 0], zaxes * np.array([0.1, 0.2, 0.0, 0.05])[:, None], 1e-9)
 
 
+def test_panel_data():
+    from types import SimpleNamespace
+
+    from mslms.viz import panel_data as pd
+
+    close(pd.peak_decimate(np.array([1.0, 5.0, 2.0, 0.0, 7.0]), 2), [5.0, 2.0, 7.0])
+    assert pd.number_step(0.37) == pytest.approx(1e-3) and pd.number_step(0.0) == 0.001
+    html = pd.atten_html([("mesh", 400.0), ("2x mesh", 800.0)], [12.0, np.nan])
+    assert "mesh 400 Hz" in html and "+12.0 dB" in html and "…" in html
+    assert pd.atten_html([], []) == "<i>no tone lines</i>"
+    f = np.linspace(0.0, 2000.0, 2001)
+    now = np.full(f.size, -200.0)
+    now[500] = 0.0
+    snap = SimpleNamespace(
+        spec_f=f,
+        spec_now_db=now,
+        spec_off_db=np.full(f.size, np.nan),
+        lines=[("mesh", 500.0)],
+        trace=np.zeros((1, 2)),
+        trace_t=np.zeros(1),
+    )
+    fk, now_db, off_db, marks = pd.spectrum_data(snap)
+    assert fk[-1] <= 600.0 and np.all(np.isfinite(now_db)) and np.all(np.isfinite(off_db))
+    assert now_db.max() == 0.0 and now_db.min() == -90.0 and off_db.max() == -90.0  # peak kept, 90 dB range
+    assert marks[np.argmin(np.abs(fk - 500.0))] == 3.0 and np.sum(marks > -90.0) == 1
+    assert pd.trace_data(snap) is None
+
+
 # ---- port checks ---------------------------------------------------------------------------------------
 
 
@@ -179,8 +213,14 @@ def test_view_command_parses():
 
     parser = build_parser()
     a = parser.parse_args(["view", "scenes/x.toml", "--controller", "nlms", "--port", "0", "--set", "sim.seed=2"])
-    assert (a.scene, a.controller, a.host, a.port, a.replay, a.set) == ("scenes/x.toml", "nlms", "127.0.0.1", 0,
-                                                                        None, ["sim.seed=2"])
+    assert (a.scene, a.controller, a.host, a.port, a.replay, a.set) == (
+        "scenes/x.toml",
+        "nlms",
+        "127.0.0.1",
+        0,
+        None,
+        ["sim.seed=2"],
+    )
     assert a.func is _cmd_view
     a = parser.parse_args(["view", "--replay", "out/run"])
     assert a.scene is None and a.replay == "out/run" and a.port == 8080
@@ -232,9 +272,9 @@ def test_server_scene_poses_and_exaggeration(scene, ident):
     with start_view(scene=scene, identification=ident, port=0) as h:
         v, src, m = h.viewer, h.source, h.source.model
         assert h.url == f"http://127.0.0.1:{h.port}" and h.server.get_port() == h.port
-        assert set(v.geom_handles) == {m.geom(i).name for i in range(m.ngeom)}
-        assert set(v.tendon_handles) == {m.tendon(i).name for i in range(m.ntendon)}
-        assert {f"strut{i}" for i in range(4)} <= set(v.label_handles)
+        assert set(v.nodes.geom_handles) == {m.geom(i).name for i in range(m.ngeom)}
+        assert set(v.nodes.tendon_handles) == {m.tendon(i).name for i in range(m.ntendon)}
+        assert {f"strut{i}" for i in range(4)} <= set(v.nodes.label_handles)
         time.sleep(0.5)
         src.command("paused", True)
         deadline = time.time() + 5
@@ -246,17 +286,19 @@ def test_server_scene_poses_and_exaggeration(scene, ident):
         # poses follow MjData (exaggeration 1): body frames are the data's, tendons end at the data's sites
         v.exaggeration = 1.0
         v.draw()
-        close(v.body_handles[gb].position, src.plant.data.xpos[gb], 1e-6)
-        same_rotation(v.body_handles[gb].wxyz, src.plant.data.xquat[gb], 1e-6)
-        t0 = next(t for t in v.tendons if t.name == "strut0")
-        seg = v.tendon_handles["strut0"][0]
+        close(v.nodes.body_handles[gb].position, src.plant.data.xpos[gb], 1e-6)
+        same_rotation(v.nodes.body_handles[gb].wxyz, src.plant.data.xquat[gb], 1e-6)
+        t0 = next(t for t in v.nodes.tendons if t.name == "strut0")
+        seg = v.nodes.tendon_handles["strut0"][0]
         a, b = src.plant.data.site_xpos[list(t0.site_ids)]
         close(seg.position, 0.5 * (a + b), 1e-6)
         close(seg.scale[2], np.linalg.norm(b - a), 1e-6)
         # exaggeration about the settled pose
         v.exaggeration = 1e4
         v.draw()
-        close(v.body_handles[gb].position - src.settled_xpos[gb], 1e4 * (snap.xpos[gb] - src.settled_xpos[gb]), 1e-5)
+        close(
+            v.nodes.body_handles[gb].position - src.settled_xpos[gb], 1e4 * (snap.xpos[gb] - src.settled_xpos[gb]), 1e-5
+        )
         assert np.linalg.norm(snap.xpos[gb] - src.settled_xpos[gb]) > 0
         assert v.frame_ms < 50
 
@@ -283,8 +325,7 @@ def test_protocol_dropdown_switches_controller(scene, ident):
 
         async def client():
             uri = f"ws://127.0.0.1:{h.port}"
-            async with websockets.connect(uri, subprotocols=[f"viser-v{viser.__version__}"],
-                                          max_size=None) as ws:
+            async with websockets.connect(uri, subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
                 names, dropdown = set(), None
                 deadline = time.time() + 15
                 while time.time() < deadline and (dropdown is None or "/bodies/gearbox/gearbox_housing" not in names):
@@ -300,12 +341,27 @@ def test_protocol_dropdown_switches_controller(scene, ident):
                 assert "nlms" in dropdown["props"]["options"]
                 # a browser announces its camera first; viser registers the client (and runs GUI callbacks for
                 # it) only from then on
-                await ws.send(msgspec.msgpack.encode({
-                    "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [2.0, -2.0, 1.5],
-                    "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
-                    "look_at": [0.0, 0.0, 0.4], "up_direction": [0.0, 0.0, 1.0]}))
-                await ws.send(msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": dropdown["uuid"],
-                                                      "updates": {"value": "nlms"}}))
+                await ws.send(
+                    msgspec.msgpack.encode(
+                        {
+                            "type": "ViewerCameraMessage",
+                            "wxyz": [1.0, 0.0, 0.0, 0.0],
+                            "position": [2.0, -2.0, 1.5],
+                            "fov": 1.0,
+                            "near": 0.01,
+                            "far": 100.0,
+                            "image_height": 600,
+                            "image_width": 800,
+                            "look_at": [0.0, 0.0, 0.4],
+                            "up_direction": [0.0, 0.0, 1.0],
+                        }
+                    )
+                )
+                await ws.send(
+                    msgspec.msgpack.encode(
+                        {"type": "GuiUpdateMessage", "uuid": dropdown["uuid"], "updates": {"value": "nlms"}}
+                    )
+                )
                 t_end = time.time() + 10
                 while time.time() < t_end and h.source.snapshot().controller != "nlms":
                     await asyncio.sleep(0.05)
@@ -349,8 +405,10 @@ def test_replay(tmp_path, scene):
 # ---- a real browser ------------------------------------------------------------------------------------
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium-headless-shell not installed "
-                    "(apt-get install -y chromium-headless-shell; pip install playwright)")
+@pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="chromium-headless-shell not installed (apt-get install -y chromium-headless-shell; pip install playwright)",
+)
 @pytest.mark.slow
 def test_browser_renders_scene_and_gui(tmp_path, scene, ident):
     from playwright.sync_api import sync_playwright
@@ -359,9 +417,17 @@ def test_browser_renders_scene_and_gui(tmp_path, scene, ident):
 
     with start_view(scene=scene, identification=ident, port=0) as h, sync_playwright() as p:
         h.source.command("speed", 0.25)  # leave the (software-rendering) browser most of the two cores
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                    args=["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                                          "--no-sandbox", "--ignore-gpu-blocklist"])
+        browser = p.chromium.launch(
+            executable_path=CHROMIUM,
+            headless=True,
+            args=[
+                "--use-gl=angle",
+                "--use-angle=swiftshader",
+                "--enable-unsafe-swiftshader",
+                "--no-sandbox",
+                "--ignore-gpu-blocklist",
+            ],
+        )
         try:
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(h.url)

@@ -223,43 +223,8 @@ class Controller:
         kind = getattr(self, "_predictor_kind", K.PRED_HOLD)
         lines = kind == K.PRED_LINES  # output-disturbance law: its own gains, no ΔU state (S_EOLD, S_KZ, S_KD)
         k2 = design[K.S_OKG].shape[0] if lines else 0
-        sizes = {
-            K.S_PAR: K.N_PAR,
-            K.S_W: M * R * T,
-            K.S_RBUF: R * H,
-            K.S_XF: L * M * R * T if self.filtered else 0,
-            K.S_SP: L * M * Ls if self.filtered else 0,
-            K.S_EPREV: L,
-            K.S_Y: M,
-            K.S_YFF: M,
-            K.S_YFB: M,
-            K.S_SAT: M,
-            K.S_GAM: M * L if self.fb_law == K.FB_SMC else 0,
-            K.S_S: L if self.fb_law == K.FB_SMC else 0,
-            K.S_E: n,
-            K.S_EOLD: 0 if lines else n,
-            K.S_U: M if n else 0,
-            K.S_KZ: M * (n + M) if n and not lines else 0,
-            K.S_KD: 0 if lines else M * n,
-            K.S_A: n * n,
-            K.S_B: n * M,
-            K.S_DH: L if lines else n,
-            K.S_KP: M * n_hor * L,
-            K.S_PC: L * order,
-            K.S_PX: L * (n_hor + order),
-            K.S_KX: M * n if lines else 0,
-            K.S_KDX: M * L * k2,
-            K.S_OCS: k2,
-            K.S_OKG: k2,
-            K.S_XO: L * k2,
-            K.S_XFO: L * k2,
-        }
-        offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
-        for s in range(K.N_SECTIONS):
-            offsets[s + 1] = offsets[s] + sizes[s]
-        self._ib = np.zeros(K.N_INT, dtype=np.int64)
-        self._fb = np.zeros(int(offsets[-1]), dtype=np.float64)
-        ib = self._ib
+        # sizes and modes first: the float layout follows from them (kernels.section_shapes, its one definition)
+        self._ib = ib = np.zeros(K.N_INT, dtype=np.int64)
         ib[K.I_M], ib[K.I_R], ib[K.I_T], ib[K.I_L], ib[K.I_LS], ib[K.I_H] = M, R, T, L, Ls, H
         ib[K.I_FF], ib[K.I_FILT], ib[K.I_FB] = self.ff_rule, int(self.filtered), self.fb_law
         ib[K.I_N], ib[K.I_NAE] = n, nae
@@ -268,16 +233,15 @@ class Controller:
         ib[K.I_PORD], ib[K.I_HOR] = order, n_hor
         ib[K.I_NLINE] = k2 // 2
         ib[K.I_NREFMAX] = self.watchdog.window
+        offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
+        offsets[1:] = np.cumsum([math.prod(shape) for shape in K.section_shapes(ib)])
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
+        self._fb = np.zeros(int(offsets[-1]), dtype=np.float64)
         par = self._section(K.S_PAR)
-        par[K.P_MU] = getattr(p, "mu", 0.0)
-        par[K.P_LEAK] = getattr(p, "leakage", 0.0)
-        par[K.P_ALPHA] = getattr(p, "alpha", 1.0)
-        par[K.P_GAIN] = getattr(p, "gain", 0.0)
-        par[K.P_EPS] = getattr(p, "epsilon", 1.0)
-        par[K.P_DELTA] = getattr(p, "delta", 0.0)
-        par[K.P_PMU] = getattr(p, "predictor_mu", 0.0)
-        par[K.P_UKEEP] = 1.0 - getattr(p, "input_leak", 0.0)
+        have = {f.name: getattr(p, f.name) for f in fields(p)}
+        for slot, name, absent, to_slot in K.PARAM_SLOTS:
+            v = have.get(name, absent)
+            par[slot] = v if to_slot is None else to_slot(v)
         par[K.P_PDELTA] = getattr(self, "_predictor_delta", 0.0)
         par[K.P_LO], par[K.P_HI] = self.limits if self.limits is not None else (-math.inf, math.inf)
         wd = self.watchdog

@@ -10,6 +10,8 @@ Sign convention (see :mod:`mslms.control`): e = d + S y, every update descends t
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -38,6 +40,42 @@ FB_NONE, FB_SMC, FB_MPSMC = 0, 1, 2
 PRED_HOLD, PRED_AR, PRED_FIXED, PRED_LINES = 0, 1, 2, 3
 
 # ---- float sections ------------------------------------------------------------------------------------
+#: The controller's state as typed views of ``fb``, one field per float section, in section order (the
+#: section constants S_* below are the field indices).  Shapes: :func:`_shapes`, the one layout definition.
+State = namedtuple(
+    "State",
+    [
+        "par",  # parameters and watchdog state (N_PAR,)
+        "w",  # adaptive weights (M, R, T)
+        "rbuf",  # reference history (R, H)
+        "xf",  # filtered-reference history (L, M, R, T), filtered-x only
+        "sp",  # path model FIR (L, M, Ls), filtered-x only
+        "eprev",  # last error (L,)
+        "y",  # drive (M,)
+        "yff",  # feedforward part (M,)
+        "yfb",  # feedback part (M,)
+        "sat",  # saturation flags (M,)
+        "gam",  # sliding-mode direction (M, L)
+        "s",  # sliding surface (L,)
+        "E",  # MPSMC error state (n,); the parallel model's state X with predictor "lines"
+        "Eold",  # the previous error state (n,)
+        "U",  # MPSMC input of the last tick (M,)
+        "Kz",  # eq. 24 gain rows on [E; U] (M, n + M)
+        "Kd",  # eq. 24 gain rows on the held disturbance (M, n)
+        "A",  # error-state model (n, n)
+        "B",  # (n, M)
+        "dh",  # lumped disturbance estimate (n,), or the sensor disturbance (L,) with "lines"
+        "Kp",  # gains on a predicted disturbance sequence (M, N, L)
+        "pc",  # AR predictor coefficients (L, p)
+        "px",  # AR predictor history and horizon (L, N + p)
+        "Kx",  # "lines": model-state gain (M, n)
+        "Kdx",  # "lines": oscillator-state gain (M, L, 2K)
+        "ocs",  # "lines": cos, sin of each line's rotation per sample (K, 2)
+        "okg",  # "lines": steady-state Kalman gain (2K,)
+        "xo",  # "lines": oscillator prior (L, 2K)
+        "xfo",  # "lines": its filtered estimate (L, 2K)
+    ],
+)
 (
     S_PAR,
     S_W,
@@ -68,11 +106,8 @@ PRED_HOLD, PRED_AR, PRED_FIXED, PRED_LINES = 0, 1, 2, 3
     S_OKG,
     S_XO,
     S_XFO,
-) = range(29)
-N_SECTIONS = 29
-# "lines" predictor sections: S_KX (M, n) model-state gain, S_KDX (M, L, 2K) oscillator-state gain, S_OCS (K, 2)
-# cos/sin of each line's rotation, S_OKG (2K) steady-state Kalman gain, S_XO (L, 2K) oscillator prior (state),
-# S_XFO (L, 2K) its filtered estimate; S_E holds the parallel model's state X (n), S_DH (L) scratch
+) = range(len(State._fields))
+N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
 
 # ---- parameter slots inside S_PAR ----------------------------------------------------------------------
@@ -82,6 +117,20 @@ P_MSF, P_MSREF = 12, 13  # watchdog state: fast mean-square error, reference lev
 P_PMU, P_PDELTA = 14, 15  # predictor: NLMS step, regularisation of its normalisation
 P_UKEEP = 16  # MPSMC: U_j = ukeep U_{j-1} + dU_j (1 - input leak)
 N_PAR = 18
+
+#: the slots filled from a controller's parameters: (slot, parameter name, value when it has no such
+#: parameter, map from the parameter's value to the slot's); the other slots are limits, watchdog settings
+#: and watchdog state
+PARAM_SLOTS = (
+    (P_MU, "mu", 0.0, None),
+    (P_LEAK, "leakage", 0.0, None),
+    (P_ALPHA, "alpha", 1.0, None),
+    (P_GAIN, "gain", 0.0, None),
+    (P_EPS, "epsilon", 1.0, None),
+    (P_DELTA, "delta", 0.0, None),
+    (P_PMU, "predictor_mu", 0.0, None),
+    (P_UKEEP, "input_leak", 0.0, lambda leak: 1.0 - leak),
+)
 
 # ---- divergence reasons --------------------------------------------------------------------------------
 DIV_REASONS = {
@@ -99,14 +148,15 @@ def _sec(ib, fb, s):
     return fb[ib[I_OFF + s] : ib[I_OFF + s + 1]]
 
 
-@_jit
-def _unpack(ib, fb):
-    """Typed views of every float section (built once per call or once per block, never per sample)."""
+@_inline
+def _shapes(ib):
+    """The shape of every float section (section order) from the sizes and modes in ``ib``: the one layout
+    definition, used by :func:`_unpack` here and, through :func:`section_shapes`, to size the buffer."""
     M, R, T, L, Ls, H = ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H]
     n = ib[I_N]
-    lf = L if ib[I_FILT] != 0 else 0
-    mg = M if ib[I_FB] == FB_SMC else 0
-    lines = ib[I_PRED] == PRED_LINES
+    lf = L if ib[I_FILT] != 0 else 0  # filtered-x histories
+    smc = ib[I_FB] == FB_SMC
+    lines = ib[I_PRED] == PRED_LINES  # output-disturbance law: its own gains, no increment-form state
     mk = M if n > 0 and not lines else 0
     pl = L if ib[I_PRED] != PRED_HOLD and not lines else 0
     N, p = ib[I_HOR], ib[I_PORD]
@@ -114,35 +164,78 @@ def _unpack(ib, fb):
     ll = L if lines else 0
     k2 = 2 * ib[I_NLINE]
     return (
+        (N_PAR,),
+        (M, R, T),
+        (R, H),
+        (lf, M, R, T),
+        (lf, M, Ls),
+        (L,),
+        (M,),
+        (M,),
+        (M,),
+        (M,),
+        (M if smc else 0, L),
+        (L if smc else 0,),
+        (n,),
+        (0 if lines else n,),
+        (M if n else 0,),
+        (mk, n + M),
+        (mk, n),
+        (n, n),
+        (n, M),
+        (L if lines else n,),
+        (M if pl else 0, N if pl else 0, pl),
+        (pl, p if pl else 0),
+        (pl, N + p if pl else 0),
+        (ml, n if ml else 0),
+        (ml, ll, k2),
+        (k2 // 2, 2),
+        (k2,),
+        (ll, k2),
+        (ll, k2),
+    )
+
+
+@_jit
+def section_shapes(ib):
+    """:func:`_shapes` for Python (sizing the float buffer of a controller)."""
+    return _shapes(ib)
+
+
+@_jit
+def _unpack(ib, fb):
+    """Typed views of every float section (built once per call or once per block, never per sample)."""
+    sh = _shapes(ib)
+    return State(
         _sec(ib, fb, S_PAR),
-        _sec(ib, fb, S_W).reshape((M, R, T)),
-        _sec(ib, fb, S_RBUF).reshape((R, H)),
-        _sec(ib, fb, S_XF).reshape((lf, M, R, T)),
-        _sec(ib, fb, S_SP).reshape((lf, M, Ls)),
+        _sec(ib, fb, S_W).reshape(sh[S_W]),
+        _sec(ib, fb, S_RBUF).reshape(sh[S_RBUF]),
+        _sec(ib, fb, S_XF).reshape(sh[S_XF]),
+        _sec(ib, fb, S_SP).reshape(sh[S_SP]),
         _sec(ib, fb, S_EPREV),
         _sec(ib, fb, S_Y),
         _sec(ib, fb, S_YFF),
         _sec(ib, fb, S_YFB),
         _sec(ib, fb, S_SAT),
-        _sec(ib, fb, S_GAM).reshape((mg, L)),
+        _sec(ib, fb, S_GAM).reshape(sh[S_GAM]),
         _sec(ib, fb, S_S),
         _sec(ib, fb, S_E),
         _sec(ib, fb, S_EOLD),
         _sec(ib, fb, S_U),
-        _sec(ib, fb, S_KZ).reshape((mk, n + M)),
-        _sec(ib, fb, S_KD).reshape((mk, n)),
-        _sec(ib, fb, S_A).reshape((n, n)),
-        _sec(ib, fb, S_B).reshape((n, M)),
+        _sec(ib, fb, S_KZ).reshape(sh[S_KZ]),
+        _sec(ib, fb, S_KD).reshape(sh[S_KD]),
+        _sec(ib, fb, S_A).reshape(sh[S_A]),
+        _sec(ib, fb, S_B).reshape(sh[S_B]),
         _sec(ib, fb, S_DH),
-        _sec(ib, fb, S_KP).reshape((M if pl else 0, N if pl else 0, pl)),
-        _sec(ib, fb, S_PC).reshape((pl, p if pl else 0)),
-        _sec(ib, fb, S_PX).reshape((pl, N + p if pl else 0)),
-        _sec(ib, fb, S_KX).reshape((ml, n if ml else 0)),
-        _sec(ib, fb, S_KDX).reshape((ml, ll, k2)),
-        _sec(ib, fb, S_OCS).reshape((k2 // 2, 2)),
+        _sec(ib, fb, S_KP).reshape(sh[S_KP]),
+        _sec(ib, fb, S_PC).reshape(sh[S_PC]),
+        _sec(ib, fb, S_PX).reshape(sh[S_PX]),
+        _sec(ib, fb, S_KX).reshape(sh[S_KX]),
+        _sec(ib, fb, S_KDX).reshape(sh[S_KDX]),
+        _sec(ib, fb, S_OCS).reshape(sh[S_OCS]),
         _sec(ib, fb, S_OKG),
-        _sec(ib, fb, S_XO).reshape((ll, k2)),
-        _sec(ib, fb, S_XFO).reshape((ll, k2)),
+        _sec(ib, fb, S_XO).reshape(sh[S_XO]),
+        _sec(ib, fb, S_XFO).reshape(sh[S_XFO]),
     )
 
 
@@ -186,7 +279,7 @@ def _diverge(ib, st, why):
     ib[I_DIV] = 1
     ib[I_DIVK] = ib[I_K]
     ib[I_DIVWHY] = why
-    y = st[6]
+    y = st.y
     for m in range(y.shape[0]):
         y[m] = 0.0
 
@@ -241,8 +334,8 @@ def _lines_feedback(st, L, M, n):
     oscillator prior xo_l by the steady-state Kalman gain, xf_l = xo_l + k_o (δ_l - Ho xo_l); then
     U_t = -Kx X - Σ_l Kdx[:, l] xf_l (the horizon prediction is folded into Kdx) and xo_l <- Φo xf_l.
     """
-    eprev, yfb, X = st[5], st[8], st[12]
-    Kx, Kdx, ocs, kg, xo, xf = st[23], st[24], st[25], st[26], st[27], st[28]
+    eprev, yfb, X = st.eprev, st.yfb, st.E
+    Kx, Kdx, ocs, kg, xo, xf = st.Kx, st.Kdx, st.ocs, st.okg, st.xo, st.xfo
     k2 = kg.shape[0]
     for l in range(L):
         v = eprev[l] - X[l]
@@ -273,7 +366,7 @@ def _lines_model_step(st, L, M, n, nae):
     A, B of :meth:`ARXModel.error_state_space`: only the first L rows are dense, the other error and input slots
     are shifts (U enters input slot 0), so a step costs L (n + M) multiply-adds instead of n (n + M).
     """
-    U, A, B, X, yh = st[14], st[17], st[18], st[12], st[19]
+    U, A, B, X, yh = st.U, st.A, st.B, st.E, st.dh
     for l in range(L):
         acc = 0.0
         for c in range(n):
@@ -310,8 +403,8 @@ def _output(cfg, ib, st, r, t, y_out):
             for m in range(M):
                 y_out[t, m] = 0.0
             return
-    par, w, rbuf, xf, sp = st[0], st[1], st[2], st[3], st[4]
-    y, yff, yfb, sat = st[6], st[7], st[8], st[9]
+    par, w, rbuf, xf, sp = st.par, st.w, st.rbuf, st.xf, st.sp
+    y, yff, yfb, sat = st.y, st.yff, st.yfb, st.sat
 
     if ff != FF_NONE:
         for q in range(R):
@@ -336,7 +429,7 @@ def _output(cfg, ib, st, r, t, y_out):
             yff[m] = 0.0
 
     if fbl == FB_SMC:
-        gam, s = st[10], st[11]
+        gam, s = st.gam, st.s
         gain, eps = par[P_GAIN], par[P_EPS]
         for m in range(M):
             acc = 0.0
@@ -351,7 +444,7 @@ def _output(cfg, ib, st, r, t, y_out):
     elif fbl == FB_MPSMC and ib[I_PRED] == PRED_LINES:
         _lines_feedback(st, L, M, n)
     elif fbl == FB_MPSMC:
-        E, Eold, U, Kz, Kd, A, B, dh = st[12], st[13], st[14], st[15], st[16], st[17], st[18], st[19]
+        E, Eold, U, Kz, Kd, A, B, dh = st.E, st.Eold, st.U, st.Kz, st.Kd, st.A, st.B, st.dh
         ukeep = par[P_UKEEP]
         # eq. 27: lumped disturbance of the last step, d_{j-1} = E_j - A E_{j-1} - B U_{j-1}
         for i in range(n):
@@ -371,8 +464,8 @@ def _output(cfg, ib, st, r, t, y_out):
                     acc += Kz[m, n + c] * U[c]
                 yfb[m] = ukeep * U[m] - acc
         else:
-            Kp, px = st[20], st[22]
-            _predict(ib[I_PRED], st[21], px, dh, par[P_PMU], par[P_PDELTA])
+            Kp, px = st.Kp, st.px
+            _predict(ib[I_PRED], st.pc, px, dh, par[P_PMU], par[P_PDELTA])
             # eq. 24 with a predicted disturbance sequence: dU = -(Kz Z + Kp d->), d-> = (d_j .. d_{j+N-1})
             N = Kp.shape[1]
             for m in range(M):
@@ -409,7 +502,7 @@ def _output(cfg, ib, st, r, t, y_out):
             return
         y[m] = v
     if fbl == FB_MPSMC:
-        U = st[14]
+        U = st.U
         for m in range(M):
             u = yfb[m]
             if sat[m] != 0.0:  # anti-windup: remember the feedback input that was really applied
@@ -432,7 +525,7 @@ def _adapt(cfg, ib, st, e, t):
 @_inline
 def _adapt_live(cfg, ib, st, e, t):
     M, R, T, L, _, _, ff, filt, fbl, n, nae, _ = cfg
-    par, eprev = st[0], st[5]
+    par, eprev = st.par, st.eprev
     ms = 0.0
     for l in range(L):
         v = e[t, l]
@@ -453,7 +546,7 @@ def _adapt_live(cfg, ib, st, e, t):
         return
 
     if ff != FF_NONE:
-        w, rbuf, xf, sat = st[1], st[2], st[3], st[9]
+        w, rbuf, xf, sat = st.w, st.rbuf, st.xf, st.sat
         mu, alpha = par[P_MU], par[P_ALPHA]
         keep = 1.0 - mu * par[P_LEAK]
         wmax = 0.0
@@ -497,12 +590,12 @@ def _adapt_live(cfg, ib, st, e, t):
             return
 
     if fbl == FB_SMC:
-        s = st[11]
+        s = st.s
         alpha = par[P_ALPHA]
         for l in range(L):
             s[l] = alpha * e[t, l] + eprev[l]  # eq. 37 surface
     elif fbl == FB_MPSMC and ib[I_PRED] != PRED_LINES:  # "lines": E is the parallel model, stepped in _output
-        E, U = st[12], st[14]
+        E, U = st.E, st.U
         nu = (n - L * nae) // M
         base = L * nae
         for i in range(nu - 1, 0, -1):

@@ -72,10 +72,15 @@ class StateSpace:
 
     def __post_init__(self):
         nx = self.F.shape[0]
-        if self.F.shape != (nx, nx) or self.G.shape[0] != nx or self.H.shape[1] != nx \
-                or self.J.shape != (self.H.shape[0], self.G.shape[1]):
-            raise ValueError(f"inconsistent state-space shapes F{self.F.shape} G{self.G.shape} "
-                             f"H{self.H.shape} J{self.J.shape}")
+        if (
+            self.F.shape != (nx, nx)
+            or self.G.shape[0] != nx
+            or self.H.shape[1] != nx
+            or self.J.shape != (self.H.shape[0], self.G.shape[1])
+        ):
+            raise ValueError(
+                f"inconsistent state-space shapes F{self.F.shape} G{self.G.shape} H{self.H.shape} J{self.J.shape}"
+            )
 
     @property
     def n_states(self) -> int:
@@ -136,8 +141,12 @@ def block_diagonal(parts: list[StateSpace]) -> StateSpace:
     """The parallel, input- and output-separate stacking of ``parts`` (decentralised controllers)."""
     from scipy.linalg import block_diag
 
-    return StateSpace(F=block_diag(*[p.F for p in parts]), G=block_diag(*[p.G for p in parts]),
-                      H=block_diag(*[p.H for p in parts]), J=block_diag(*[p.J for p in parts]))
+    return StateSpace(
+        F=block_diag(*[p.F for p in parts]),
+        G=block_diag(*[p.G for p in parts]),
+        H=block_diag(*[p.H for p in parts]),
+        J=block_diag(*[p.J for p in parts]),
+    )
 
 
 # ---- plant models ----------------------------------------------------------------------------------------
@@ -377,8 +386,9 @@ def close_loop(plant: StateSpace, controller: StateSpace) -> StateSpace:
     return StateSpace(F=F, G=Ginp, H=He, J=R)
 
 
-def sensitivity(plant: StateSpace, controller: StateSpace, freqs_hz, fs_hz: float,
-                plant_response: np.ndarray | None = None) -> np.ndarray:
+def sensitivity(
+    plant: StateSpace, controller: StateSpace, freqs_hz, fs_hz: float, plant_response: np.ndarray | None = None
+) -> np.ndarray:
     """S(f) = (I - P(f) C(f))⁻¹, shape (n_freq, L, L); ``plant_response`` (n_freq, L, M) overrides P(f)."""
     Pf = plant.frequency_response(freqs_hz, fs_hz) if plant_response is None else plant_response
     Cf = controller.frequency_response(freqs_hz, fs_hz)
@@ -456,8 +466,13 @@ class LoopAnalysis:
             return np.where(np.abs(d) > 0, 20.0 * np.log10(np.abs(e) / np.abs(d)), np.nan)
 
 
-def analyse_loop(plant: ControlPath | ARXModel | StateSpace, controller: StateSpace, fs_hz: float,
-                 n_freq: int = 2049, poles: bool = True) -> LoopAnalysis:
+def analyse_loop(
+    plant: ControlPath | ARXModel | StateSpace,
+    controller: StateSpace,
+    fs_hz: float,
+    n_freq: int = 2049,
+    poles: bool = True,
+) -> LoopAnalysis:
     """Closed-loop poles, sensitivity and modulus margin of ``controller`` on ``plant``.
 
     Parameters
@@ -489,11 +504,21 @@ def analyse_loop(plant: ControlPath | ARXModel | StateSpace, controller: StateSp
     S = sensitivity(pss, controller, f, fs_hz, Pf)
     diag = np.abs(np.diagonal(S, axis1=1, axis2=2))
     smax = np.linalg.svd(S, compute_uv=False)[:, 0]
-    return LoopAnalysis(poles=z, spectral_radius=rho, dc_poles=dc, stable=rho < 1.0, freqs_hz=f, S=S,
-                        sensitivity_db=20.0 * np.log10(np.maximum(diag, 1e-300)),
-                        sigma_max_db=20.0 * np.log10(np.maximum(smax, 1e-300)),
-                        modulus_margin=float(1.0 / np.max(smax)), fs_hz=fs_hz, plant=pss, controller=controller,
-                        plant_fir=fir)
+    return LoopAnalysis(
+        poles=z,
+        spectral_radius=rho,
+        dc_poles=dc,
+        stable=rho < 1.0,
+        freqs_hz=f,
+        S=S,
+        sensitivity_db=20.0 * np.log10(np.maximum(diag, 1e-300)),
+        sigma_max_db=20.0 * np.log10(np.maximum(smax, 1e-300)),
+        modulus_margin=float(1.0 / np.max(smax)),
+        fs_hz=fs_hz,
+        plant=pss,
+        controller=controller,
+        plant_fir=fir,
+    )
 
 
 def split_dc_poles(poles: np.ndarray, tol: float = DC_POLE_TOL) -> tuple[float, np.ndarray]:
@@ -525,10 +550,18 @@ class AutoLambda:
     tried: list[tuple[float, float, float]]  # (lam, spectral radius, modulus margin) per grid value tried
 
 
-def auto_lambda(model: ARXModel, alpha: float, horizon: int, fs_hz: float,
-                plant: ControlPath | ARXModel | StateSpace | None = None, coefficients=None,
-                grid=None, min_margin: float = MIN_MODULUS_MARGIN, n_freq: int = 1025,
-                lines: dict | None = None) -> AutoLambda:
+def auto_lambda(
+    model: ARXModel,
+    alpha: float,
+    horizon: int,
+    fs_hz: float,
+    plant: ControlPath | ARXModel | StateSpace | None = None,
+    coefficients=None,
+    grid=None,
+    min_margin: float = MIN_MODULUS_MARGIN,
+    n_freq: int = 1025,
+    lines: dict | None = None,
+) -> AutoLambda:
     """The smallest ``lam`` of ``grid`` whose loop is stable with a modulus margin >= ``min_margin``.
 
     Parameters
@@ -579,5 +612,7 @@ def auto_lambda(model: ARXModel, alpha: float, horizon: int, fs_hz: float,
             return AutoLambda(lam=float(lam), design=d, analysis=a, tried=tried)
     best = max(tried, key=lambda t: t[2], default=None)
     where = "" if best is None else f"; the best was margin {best[2]:.3f} at lam={best[0]:g}"
-    raise ValueError(f"no lam in {grid[0]:g} .. {grid[-1]:g} gives a stable MPSMC loop with modulus margin "
-                     f">= {min_margin:g} (alpha={alpha:g}, horizon={horizon}){where}")
+    raise ValueError(
+        f"no lam in {grid[0]:g} .. {grid[-1]:g} gives a stable MPSMC loop with modulus margin "
+        f">= {min_margin:g} (alpha={alpha:g}, horizon={horizon}){where}"
+    )

@@ -335,9 +335,27 @@ def design_mpsmc_lines(
         Pk = Pk @ Phio
     Kdx = np.einsum("mil,ik->mlk", Kdd.reshape(M, N + 1, L), Psi)
     return MPSMCLinesDesign(
-        A=A, B=B, C=C, Phiy=Phiy, Gamma=Gamma, Sop=Sop, lam_abs=float(lam_abs), Kx=Kx, Kdd=Kdd, lines_hz=f,
-        predicted=mask, Phio=Phio, Ho=Ho, ko=ko, Psi=Psi, Kdx=Kdx, model_radius=model_radius,
-        observer_radius=observer_radius, fs_hz=fs_hz, q=q, n_error_lags=nae,
+        A=A,
+        B=B,
+        C=C,
+        Phiy=Phiy,
+        Gamma=Gamma,
+        Sop=Sop,
+        lam_abs=float(lam_abs),
+        Kx=Kx,
+        Kdd=Kdd,
+        lines_hz=f,
+        predicted=mask,
+        Phio=Phio,
+        Ho=Ho,
+        ko=ko,
+        Psi=Psi,
+        Kdx=Kdx,
+        model_radius=model_radius,
+        observer_radius=observer_radius,
+        fs_hz=fs_hz,
+        q=q,
+        n_error_lags=nae,
     )
 
 
@@ -466,8 +484,9 @@ class _MPSMCBase(Controller):
     def describe(self):
         out = super().describe()
         if self.params.predictor == "lines":
-            out |= dict(lines_hz=self.design.lines_hz.tolist(), predicted=self.design.predicted.tolist(),
-                        fs_hz=self.fs_hz)
+            out |= dict(
+                lines_hz=self.design.lines_hz.tolist(), predicted=self.design.predicted.tolist(), fs_hz=self.fs_hz
+            )
         return out
 
 

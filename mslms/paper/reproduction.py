@@ -203,8 +203,9 @@ def _controller(cfg: PaperConfig, algo: str, model: ControlPath):
     controller has, and the path model when the registry says it needs one."""
     name, extra = _VARIANTS.get(algo, (algo, ()))
     cls = get_controller(name)
-    values = dict(taps=cfg.taps, mu=cfg.mu, alpha=cfg.alpha, gain=cfg.gain, epsilon=cfg.epsilon,
-                  horizon=cfg.horizon, lam=cfg.lam)
+    values = dict(
+        taps=cfg.taps, mu=cfg.mu, alpha=cfg.alpha, gain=cfg.gain, epsilon=cfg.epsilon, horizon=cfg.horizon, lam=cfg.lam
+    )
     if "predictor" in extra:
         values |= dict(predictor="ar", predictor_order=cfg.predictor_order, predictor_mu=cfg.predictor_mu)
     have = {f.name for f in fields(cls.Params)}

@@ -67,8 +67,17 @@ class MujocoPlant:
         Multiply every body mass/inertia, and every tendon/joint stiffness (plant-mismatch studies).
     """
 
-    def __init__(self, model_path, actuators, error_sensors, monitor_sensors=(), excitation_channels=(),
-                 excitation_gains=(), mass_scale: float = 1.0, stiffness_scale: float = 1.0):
+    def __init__(
+        self,
+        model_path,
+        actuators,
+        error_sensors,
+        monitor_sensors=(),
+        excitation_channels=(),
+        excitation_gains=(),
+        mass_scale: float = 1.0,
+        stiffness_scale: float = 1.0,
+    ):
         path = Path(model_path)
         if not path.exists():
             raise PlantError(f"{path}: no such model file")
@@ -95,8 +104,9 @@ class MujocoPlant:
         self._exc = _index(exc_ids) if exc_ids else slice(0, 0)
         self.excitation_gains = np.asarray(excitation_gains, dtype=float)
         self._err = _index([self._sensor(n, "error_sensors") for n in error_sensors])
-        self._mon = _index([self._sensor(n, "monitor_sensors") for n in monitor_sensors]) if monitor_sensors \
-            else slice(0, 0)
+        self._mon = (
+            _index([self._sensor(n, "monitor_sensors") for n in monitor_sensors]) if monitor_sensors else slice(0, 0)
+        )
         lim = m.actuator_ctrlrange[act_ids]
         limited = m.actuator_ctrllimited[act_ids].astype(bool)
         self.drive_limits = (float(lim[:, 0].max()), float(lim[:, 1].min())) if limited.all() else None
@@ -125,8 +135,9 @@ class MujocoPlant:
                 raise PlantError(f"plant.{key}: sensor {name!r} has {dim} components; name one, e.g. {name}:z")
             return adr
         if axis not in _AXES or _AXES[axis] >= dim:
-            raise PlantError(f"plant.{key}: {spec!r}: component must be one of "
-                             f"{', '.join(list(_AXES)[:dim])} for this sensor")
+            raise PlantError(
+                f"plant.{key}: {spec!r}: component must be one of {', '.join(list(_AXES)[:dim])} for this sensor"
+            )
         return adr + _AXES[axis]
 
     # ---- state ---------------------------------------------------------------------------------------
@@ -164,8 +175,14 @@ class MujocoPlant:
     def channels(self) -> PlantChannels:
         """Where the named channels sit in ``data.ctrl`` and ``data.sensordata``, and the settled sensor
         readings: what a closed loop needs to drive and sample the plant without per-step name lookups."""
-        return PlantChannels(actuators=self._act, excitation=self._exc, error=self._err, monitor=self._mon,
-                             error_rest=self._err_rest, monitor_rest=self._mon_rest)
+        return PlantChannels(
+            actuators=self._act,
+            excitation=self._exc,
+            error=self._err,
+            monitor=self._mon,
+            error_rest=self._err_rest,
+            monitor_rest=self._mon_rest,
+        )
 
     def error(self) -> np.ndarray:
         """Dynamic part of the error sensors (L,)."""

@@ -64,11 +64,18 @@ def _compare_spectra(results: dict, summaries: dict, path: Path) -> Path:
         spectra[name] = (f, a)
     off, _ = steady_windows(first)
     base = amplitude_spectrum(first.error[off], fs) if off.stop - off.start >= 8 else None
-    floor = 1e-9 * finite_peak(*[s[1] for s in spectra.values() if s is not None],
-                               *([base[1]] if base is not None else []))
+    floor = 1e-9 * finite_peak(
+        *[s[1] for s in spectra.values() if s is not None], *([base[1]] if base is not None else [])
+    )
     ratios = label_height_ratios(len(names), n_levels(placed))
-    fig, axes = plt.subplots(len(names), 1, figsize=(width, 2.4 * sum(ratios) + 1.2), sharex=True, squeeze=False,
-                             gridspec_kw={"height_ratios": ratios})
+    fig, axes = plt.subplots(
+        len(names),
+        1,
+        figsize=(width, 2.4 * sum(ratios) + 1.2),
+        sharex=True,
+        squeeze=False,
+        gridspec_kw={"height_ratios": ratios},
+    )
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for j, ax in enumerate(axes[:, 0]):
         curves = []
@@ -83,8 +90,15 @@ def _compare_spectra(results: dict, summaries: dict, path: Path) -> Path:
             band = s[0] <= xmax
             d = to_db(s[1][band, j], floor)
             diverged = bool(summaries.get(name, {}).get("diverged"))
-            ax.plot(s[0][band], d, lw=0.8, alpha=0.85, color=colors[i % len(colors)], ls=":" if diverged else "-",
-                    label=_legend_name(name, summaries.get(name, {})))
+            ax.plot(
+                s[0][band],
+                d,
+                lw=0.8,
+                alpha=0.85,
+                color=colors[i % len(colors)],
+                ls=":" if diverged else "-",
+                label=_legend_name(name, summaries.get(name, {})),
+            )
             curves.append(d)
         set_db_limits(ax, curves, n_levels(placed) if j == 0 else 0)
         mark_tones(ax, placed, labels=j == 0)
@@ -94,8 +108,9 @@ def _compare_spectra(results: dict, summaries: dict, path: Path) -> Path:
         if j == 0:
             legend_above(ax, ncol=min(5, len(spectra) + 1))
     axes[-1, 0].set_xlabel("frequency, Hz   (Hann-windowed FFT of the steady windows)")
-    fig.suptitle(f"{_scene_name(results, summaries)}: error spectra, steady state with control on, per controller",
-                 fontsize=10)
+    fig.suptitle(
+        f"{_scene_name(results, summaries)}: error spectra, steady state with control on, per controller", fontsize=10
+    )
     fig.tight_layout()
     save(fig, path)
     return path
@@ -120,14 +135,21 @@ def _compare_tones(summaries: dict, title: str, path: Path) -> Path:
     for i, name in enumerate(ctrls):
         s = summaries[name]
         by_label = {t["label"]: t for t in s.get("tones", [])}
-        vals = [(_mean_db(by_label[t["label"]]["attenuation_db"]) if t["label"] in by_label else np.nan)
-                for t in tones]
+        vals = [(_mean_db(by_label[t["label"]]["attenuation_db"]) if t["label"] in by_label else np.nan) for t in tones]
         vals.append(_mean_db(s.get("broadband_attenuation_db", {})))
         vals = np.array(vals)
         diverged = bool(s.get("diverged"))
         xi = x - 0.4 + width * (i + 0.5)
-        ax.bar(xi, np.nan_to_num(vals), width, color=colors[i % len(colors)], label=_legend_name(name, s),
-               hatch="///" if diverged else None, edgecolor="k" if diverged else "none", lw=0.6)
+        ax.bar(
+            xi,
+            np.nan_to_num(vals),
+            width,
+            color=colors[i % len(colors)],
+            label=_legend_name(name, s),
+            hatch="///" if diverged else None,
+            edgecolor="k" if diverged else "none",
+            lw=0.6,
+        )
         for xx, v in zip(xi, vals, strict=True):
             if not np.isfinite(v):
                 ax.text(xx, 0.0, "n/a", ha="center", va="bottom", fontsize=6, rotation=90)

@@ -47,9 +47,12 @@ def write_design_figure(report, out_path) -> Path:
     axes[-1, 0].set_xlim(0.0, float(f[-1]))
     axes[-1, 0].set_xlabel("frequency, Hz")
     state = "stable" if a.stable else "UNSTABLE"
-    fig.suptitle(f"{report.scene}: {report.controller} predicted sensitivity, lam = {report.lam:g} "
-                 f"({report.model.upper()} model: {state}, spectral radius {a.spectral_radius:.6f}, "
-                 f"modulus margin {a.modulus_margin:.4f})", fontsize=9)
+    fig.suptitle(
+        f"{report.scene}: {report.controller} predicted sensitivity, lam = {report.lam:g} "
+        f"({report.model.upper()} model: {state}, spectral radius {a.spectral_radius:.6f}, "
+        f"modulus margin {a.modulus_margin:.4f})",
+        fontsize=9,
+    )
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_size_inches()[1]))
     out = Path(out_path)
     save(fig, out)

@@ -47,8 +47,11 @@ def write_transmissibility_figure(data: dict, out_path) -> Path:
         ctrl = None if ctrl is None else np.asarray(ctrl, dtype=float)
         if ctrl is not None and ctrl.shape != f.shape:
             raise ValueError(f"path {label!r}: controlled has {ctrl.size} values for {f.size} frequencies")
-        peak = max(float(np.max(np.abs(passive[keep]), initial=0.0)),
-                   0.0 if ctrl is None else float(np.max(np.abs(ctrl[keep]), initial=0.0)), 1e-300)
+        peak = max(
+            float(np.max(np.abs(passive[keep]), initial=0.0)),
+            0.0 if ctrl is None else float(np.max(np.abs(ctrl[keep]), initial=0.0)),
+            1e-300,
+        )
         floor = 1e-8 * peak
         ax.semilogx(f[keep], _mag_db(passive[keep], floor), "k-", lw=1.2, label="passive")
         if ctrl is not None:
@@ -94,8 +97,7 @@ def write_identification_figure(ident, out_path) -> Path:
     t_ms = np.arange(a, b) / fs * 1e3
     fir_db = np.ravel(ident.fir_fit_db)
     arx_db = np.ravel(ident.arx_fit_db)
-    fig, axes = plt.subplots(L, 2, figsize=(11, 2.3 * L + 0.8), squeeze=False,
-                             gridspec_kw={"width_ratios": [2.2, 1.0]})
+    fig, axes = plt.subplots(L, 2, figsize=(11, 2.3 * L + 0.8), squeeze=False, gridspec_kw={"width_ratios": [2.2, 1.0]})
     tap_ms = np.arange(taps) / fs * 1e3
     for l in range(L):
         ax = axes[l, 0]
@@ -123,8 +125,9 @@ def write_identification_figure(ident, out_path) -> Path:
         ax2.grid(True, lw=0.3, alpha=0.5)
     axes[-1, 0].set_xlabel("time, ms (held-out part of the probe record)")
     axes[-1, 1].set_xlabel(f"lag, ms ({taps} taps at {fs:g} Hz)")
-    fig.suptitle(f"control-path identification: {L} sensors x {M} actuators, fitted on {ident.n_fit} of {n} samples",
-                 fontsize=10)
+    fig.suptitle(
+        f"control-path identification: {L} sensors x {M} actuators, fitted on {ident.n_fit} of {n} samples", fontsize=10
+    )
     fig.tight_layout()
     out = Path(out_path)
     save(fig, out)

@@ -78,8 +78,10 @@ def tone_label_levels(tones: list[dict], xmax: float, axes_width_in: float) -> l
 
     Label widths are estimated from the character count at ``_LABEL_FONTSIZE`` against the axes width.
     """
-    shown = sorted((t for t in tones if t.get("freq_hz") is not None and 0.0 < float(t["freq_hz"]) <= xmax),
-                   key=lambda t: float(t["freq_hz"]))
+    shown = sorted(
+        (t for t in tones if t.get("freq_hz") is not None and 0.0 < float(t["freq_hz"]) <= xmax),
+        key=lambda t: float(t["freq_hz"]),
+    )
     char_frac = (_LABEL_FONTSIZE * 0.62 / 72.0) / max(axes_width_in, 1.0)  # one character, axes fraction
     row_end: list[float] = []  # right edge (axes fraction) of the last label in each row
     out = []
@@ -105,9 +107,18 @@ def mark_tones(ax, placed: list[tuple[dict, int]], labels: bool = True) -> None:
         ax.axvline(f, color="0.45", lw=0.6, ls=":", zorder=0.5)
         if not labels:
             continue
-        ax.text(f, 0.985 - level * _LEVEL_STEP, str(t["label"]), transform=trans, ha="center", va="top",
-                fontsize=_LABEL_FONTSIZE, color="0.2", zorder=5,
-                bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8})
+        ax.text(
+            f,
+            0.985 - level * _LEVEL_STEP,
+            str(t["label"]),
+            transform=trans,
+            ha="center",
+            va="top",
+            fontsize=_LABEL_FONTSIZE,
+            color="0.2",
+            zorder=5,
+            bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8},
+        )
 
 
 def n_levels(placed: list[tuple[dict, int]]) -> int:
@@ -165,8 +176,7 @@ def _g(v) -> str:
 
 def legend_above(ax, ncol: int = 4) -> None:
     """The axes' legend in one row just above its top right corner (out of the way of dense traces)."""
-    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, framealpha=0.85, ncol=ncol,
-              borderaxespad=0.2)
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, framealpha=0.85, ncol=ncol, borderaxespad=0.2)
 
 
 def _window_text(sl: slice, fs: float) -> str:
@@ -185,8 +195,14 @@ def _spectra(result, summary, path: Path) -> Path:
     width = 10.0
     placed = tone_label_levels(tones, xmax, 0.86 * width)
     ratios = label_height_ratios(L, n_levels(placed))
-    fig, axes = plt.subplots(L, 1, figsize=(width, 2.2 * sum(ratios) + 1.0), sharex=True, squeeze=False,
-                             gridspec_kw={"height_ratios": ratios})
+    fig, axes = plt.subplots(
+        L,
+        1,
+        figsize=(width, 2.2 * sum(ratios) + 1.0),
+        sharex=True,
+        squeeze=False,
+        gridspec_kw={"height_ratios": ratios},
+    )
     ok = off.stop - off.start >= 8 and on.stop - on.start >= 8
     if ok:
         f, a_off = amplitude_spectrum(result.error[off], fs)
@@ -197,8 +213,14 @@ def _spectra(result, summary, path: Path) -> Path:
     for j, ax in enumerate(axes[:, 0]):
         if ok:
             ax.plot(f[band], d_off[band, j], color="0.25", lw=0.9, label=f"control off ({_window_text(off, fs)})")
-            ax.plot(f[band], d_on[band, j], color="tab:red", lw=0.9, alpha=0.85,
-                    label=f"control on ({_window_text(on, fs)})")
+            ax.plot(
+                f[band],
+                d_on[band, j],
+                color="tab:red",
+                lw=0.9,
+                alpha=0.85,
+                label=f"control on ({_window_text(on, fs)})",
+            )
             set_db_limits(ax, [d_off[band, j], d_on[band, j]], n_levels(placed) if j == 0 else 0)
             bb = summary.get("broadband_attenuation_db", {}).get(names[j])
             bb_text = None if bb is None else f"broadband attenuation {round(bb, 1) + 0.0:.1f} dB"
@@ -217,8 +239,9 @@ def _spectra(result, summary, path: Path) -> Path:
     return path
 
 
-def _mark_divergence(ax, result, t_ref: float, t_lo: float | None = None, t_hi: float | None = None,
-                     label: bool = True) -> bool:
+def _mark_divergence(
+    ax, result, t_ref: float, t_lo: float | None = None, t_hi: float | None = None, label: bool = True
+) -> bool:
     """Red dashed line at the divergence time (relative to t_ref) if it lies in [t_lo, t_hi]."""
     if result.divergence_index is None:
         return False
@@ -273,8 +296,7 @@ def _drive(result, summary, path: Path) -> Path:
     peak = float(np.max(np.abs(drive))) if drive.size else 0.0
     # limits far outside the drive would flatten it to a line: then they are named instead of drawn in view
     lim_in_view = lim is not None and peak >= _LIMITS_IN_VIEW * float(np.min(np.abs(lim)))
-    fig, axes = plt.subplots(max(M, 1), 1, figsize=(10, 1.7 * max(M, 1) + 1.0), sharex=True, sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(max(M, 1), 1, figsize=(10, 1.7 * max(M, 1) + 1.0), sharex=True, sharey=True, squeeze=False)
     for m, ax in enumerate(axes[:, 0]):
         if m >= M or drive.shape[0] == 0:
             ax.text(0.5, 0.5, "no drive recorded in the on window", transform=ax.transAxes, ha="center")
@@ -297,14 +319,18 @@ def _drive(result, summary, path: Path) -> Path:
     eff = summary.get("effort")
     sub = "drive voltages, on window"
     if eff:
-        sub += (f"  (rms {_g(eff['rms_v'])} V, peak {_g(eff['peak_v'])} V, "
-                f"{100 * (eff['saturated_fraction'] or 0.0):.1f} % of samples at a limit)")
+        sub += (
+            f"  (rms {_g(eff['rms_v'])} V, peak {_g(eff['peak_v'])} V, "
+            f"{100 * (eff['saturated_fraction'] or 0.0):.1f} % of samples at a limit)"
+        )
     if lim is None:
         sub += "\nno drive limits"
     elif not lim_in_view:
         rng = ", ".join(sorted({f"({_g(a)}, {_g(b)}) V" for a, b in lim}))
-        sub += (f"\ndrive limits {rng} are off this scale "
-                f"(peak drive = {100 * peak / float(np.min(np.abs(lim))):.2g} % of the nearest limit)")
+        sub += (
+            f"\ndrive limits {rng} are off this scale "
+            f"(peak drive = {100 * peak / float(np.min(np.abs(lim))):.2g} % of the nearest limit)"
+        )
     fig.suptitle(f"{figure_title(summary, result)}\n{sub}", fontsize=10)
     fig.tight_layout()
     save(fig, path)
@@ -319,8 +345,15 @@ def _weights(result, summary, path: Path) -> Path:
     idx = np.asarray(result.weight_index)
     fig, ax = plt.subplots(figsize=(10, 3.6))
     if w.size == 0 or idx.size == 0 or w.ndim < 2:
-        ax.text(0.5, 0.5, f"no adaptive weights (controller: {result.controller})", transform=ax.transAxes,
-                ha="center", va="center", fontsize=11)
+        ax.text(
+            0.5,
+            0.5,
+            f"no adaptive weights (controller: {result.controller})",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=11,
+        )
         ax.set_axis_off()
     else:
         norm = np.sqrt(np.sum(w.reshape(w.shape[0], w.shape[1], -1) ** 2, axis=2))  # (n_w, M)

@@ -41,8 +41,9 @@ def check_mpsmc(name: str) -> None:
     """Raise ValueError (one line) unless ``name`` is a registered controller with MPSMC feedback."""
     have = mpsmc_controllers()
     if name not in have:
-        raise ValueError(f"controller {name!r} has no MPSMC feedback to analyse; controllers with MPSMC feedback: "
-                         f"{', '.join(have)}")
+        raise ValueError(
+            f"controller {name!r} has no MPSMC feedback to analyse; controllers with MPSMC feedback: {', '.join(have)}"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,8 +88,9 @@ def control_off_lines(scene: Scene) -> LineDisturbance:
     half = slice(n_off - n_off // 2, n_off)
     shaft = float(np.mean(at_ticks(block.shaft_hz, div)[half]))
     nominal = scene.excitation.shaft_hz
-    lines = [(ln.label, ln.freq_hz / nominal) for ln in gen.lines() if 0 < ln.freq_hz / nominal * shaft
-             < 0.5 * control_hz]
+    lines = [
+        (ln.label, ln.freq_hz / nominal) for ln in gen.lines() if 0 < ln.freq_hz / nominal * shaft < 0.5 * control_hz
+    ]
     orders = np.array([o for _, o in lines])
     freqs = orders * shaft
     n = exact_window(n_off // 2, control_hz / shaft)
@@ -136,52 +138,85 @@ class DesignReport:
     def to_dict(self) -> dict:
         def loop(a: la.LoopAnalysis) -> dict:
             if not np.isfinite(a.spectral_radius):  # poles not computed
-                return {"modulus_margin": round(a.modulus_margin, 6),
-                        "max_sensitivity_db": round(float(np.max(a.sigma_max_db)), 3)}
-            return {"stable": bool(a.stable), "spectral_radius": round(a.spectral_radius, 8),
-                    "dc_poles": [round(float(abs(z)), 9) for z in a.dc_poles],
+                return {
                     "modulus_margin": round(a.modulus_margin, 6),
-                    "max_sensitivity_db": round(float(np.max(a.sigma_max_db)), 3)}
+                    "max_sensitivity_db": round(float(np.max(a.sigma_max_db)), 3),
+                }
+            return {
+                "stable": bool(a.stable),
+                "spectral_radius": round(a.spectral_radius, 8),
+                "dc_poles": [round(float(abs(z)), 9) for z in a.dc_poles],
+                "modulus_margin": round(a.modulus_margin, 6),
+                "max_sensitivity_db": round(float(np.max(a.sigma_max_db)), 3),
+            }
 
         a = self.analysis
         return {
-            "scene": self.scene, "controller": self.controller, "lam": self.lam, "auto_lam": self.auto_lam,
-            "params": self.params, "control_hz": self.control_hz, "prediction_model": self.model,
+            "scene": self.scene,
+            "controller": self.controller,
+            "lam": self.lam,
+            "auto_lam": self.auto_lam,
+            "params": self.params,
+            "control_hz": self.control_hz,
+            "prediction_model": self.model,
             "loop": {name: loop(x) for name, x in self.analyses.items()},
-            "lines": [{"label": lb, "order": round(float(o), 6), "freq_hz": round(float(f), 4),
-                       "referenced": bool(r),
-                       "control_off_amplitude": {s: _num(abs(self.lines.phasor[i, j]), 8)
-                                                 for j, s in enumerate(self.error_names)},
-                       "predicted_change_db": {m: {s: _num(self.change_db[m][i, j])
-                                                   for j, s in enumerate(self.error_names)} for m in self.change_db}}
-                      for i, (lb, o, f, r) in enumerate(zip(self.lines.labels, self.lines.orders,
-                                                            self.lines.freqs_hz, self.referenced, strict=True))],
-            "sensitivity": {"freq_hz": np.round(a.freqs_hz, 4).tolist(),
-                            "per_sensor_db": {s: np.round(a.sensitivity_db[:, j], 3).tolist()
-                                              for j, s in enumerate(self.error_names)},
-                            "sigma_max_db": np.round(a.sigma_max_db, 3).tolist()},
-            "lambda_search": None if self.auto_tried is None else [
+            "lines": [
+                {
+                    "label": lb,
+                    "order": round(float(o), 6),
+                    "freq_hz": round(float(f), 4),
+                    "referenced": bool(r),
+                    "control_off_amplitude": {
+                        s: _num(abs(self.lines.phasor[i, j]), 8) for j, s in enumerate(self.error_names)
+                    },
+                    "predicted_change_db": {
+                        m: {s: _num(self.change_db[m][i, j]) for j, s in enumerate(self.error_names)}
+                        for m in self.change_db
+                    },
+                }
+                for i, (lb, o, f, r) in enumerate(
+                    zip(self.lines.labels, self.lines.orders, self.lines.freqs_hz, self.referenced, strict=True)
+                )
+            ],
+            "sensitivity": {
+                "freq_hz": np.round(a.freqs_hz, 4).tolist(),
+                "per_sensor_db": {
+                    s: np.round(a.sensitivity_db[:, j], 3).tolist() for j, s in enumerate(self.error_names)
+                },
+                "sigma_max_db": np.round(a.sigma_max_db, 3).tolist(),
+            },
+            "lambda_search": None
+            if self.auto_tried is None
+            else [
                 {"lam": t[0], "spectral_radius": round(t[1], 6), "modulus_margin": round(t[2], 6)}
-                for t in self.auto_tried],
+                for t in self.auto_tried
+            ],
         }
 
     def table(self) -> str:
         a = self.analysis
         head = f"{'line':<12}{'f, Hz':>9}" + "".join(f"{s:>13}" for s in self.error_names)
         state = "stable" if a.stable else "UNSTABLE"
-        other = [f"on the {m.upper()} model: modulus margin {x.modulus_margin:.4f}"
-                 + (f", spectral radius {x.spectral_radius:.6f}" if np.isfinite(x.spectral_radius) else "")
-                 for m, x in self.analyses.items() if m != self.model]
-        dc = (f" (+ {a.dc_poles.size} marginal pole(s) at z = 1, which the error does not see: the path has no "
-              "DC gain)"
-              if a.dc_poles.size else "")
-        out = [f"{self.scene}: {self.controller} feedback, lam = {self.lam:g}{' (auto)' if self.auto_lam else ''}",
-               f"predicted on the identified {self.model.upper()} model: {state}, spectral radius "
-               f"{a.spectral_radius:.6f}{dc}, modulus margin {a.modulus_margin:.4f} "
-               f"(max |S| {np.max(a.sigma_max_db):.1f} dB)",
-               *([f"  [{'; '.join(other)}]"] if other else []),
-               "predicted change of each line, dB (negative = lower; * = referenced, the feedforward acts too)",
-               head]
+        other = [
+            f"on the {m.upper()} model: modulus margin {x.modulus_margin:.4f}"
+            + (f", spectral radius {x.spectral_radius:.6f}" if np.isfinite(x.spectral_radius) else "")
+            for m, x in self.analyses.items()
+            if m != self.model
+        ]
+        dc = (
+            f" (+ {a.dc_poles.size} marginal pole(s) at z = 1, which the error does not see: the path has no DC gain)"
+            if a.dc_poles.size
+            else ""
+        )
+        out = [
+            f"{self.scene}: {self.controller} feedback, lam = {self.lam:g}{' (auto)' if self.auto_lam else ''}",
+            f"predicted on the identified {self.model.upper()} model: {state}, spectral radius "
+            f"{a.spectral_radius:.6f}{dc}, modulus margin {a.modulus_margin:.4f} "
+            f"(max |S| {np.max(a.sigma_max_db):.1f} dB)",
+            *([f"  [{'; '.join(other)}]"] if other else []),
+            "predicted change of each line, dB (negative = lower; * = referenced, the feedforward acts too)",
+            head,
+        ]
         ch = self.change_db[self.model]
         for i, lb in enumerate(self.lines.labels):
             mark = "*" if self.referenced[i] else ""
@@ -203,8 +238,9 @@ def _models(ident) -> dict:
     return {"arx": ident.arx, "fir": ControlPath(fir=ident.path.fir)}
 
 
-def design_scene(scene: Scene, controller: str | None = None, auto_lam: bool = False,
-                 n_freq: int = 2049) -> DesignReport:
+def design_scene(
+    scene: Scene, controller: str | None = None, auto_lam: bool = False, n_freq: int = 2049
+) -> DesignReport:
     """Analyse the MPSMC feedback loop of ``scene`` (its controller, or ``controller``).
 
     Parameters
@@ -238,21 +274,39 @@ def design_scene(scene: Scene, controller: str | None = None, auto_lam: bool = F
     lines = control_off_lines(scene)
     change = {m: a.predicted_change_db(lines.freqs_hz, lines.phasor) for m, a in analyses.items()}
     ref_orders = np.array(tach.orders)
-    referenced = np.array([CONTROLLERS[name].ff_rule != K.FF_NONE and bool(np.any(np.isclose(o, ref_orders)))
-                           for o in lines.orders], dtype=bool)
+    referenced = np.array(
+        [CONTROLLERS[name].ff_rule != K.FF_NONE and bool(np.any(np.isclose(o, ref_orders))) for o in lines.orders],
+        dtype=bool,
+    )
     params = ctrl.controllers[0].params if hasattr(ctrl, "controllers") else ctrl.params
-    return DesignReport(scene=scene.name, controller=name, lam=float(params.lam), auto_lam=auto_lam,
-                        params=asdict(params), control_hz=fs, error_names=list(scene.plant.error_sensors),
-                        model=PREDICTION_MODEL, analyses=analyses, lines=lines, change_db=change,
-                        referenced=referenced, auto_tried=tried)
+    return DesignReport(
+        scene=scene.name,
+        controller=name,
+        lam=float(params.lam),
+        auto_lam=auto_lam,
+        params=asdict(params),
+        control_hz=fs,
+        error_names=list(scene.plant.error_sensors),
+        model=PREDICTION_MODEL,
+        analyses=analyses,
+        lines=lines,
+        change_db=change,
+        referenced=referenced,
+        auto_tried=tried,
+    )
 
 
 def _auto_lam_scene(scene: Scene, name: str, ident, plant_model, fs: float):
     """The scene with ``lam`` set by :func:`auto_lambda` (multichannel design on the identified ARX model)."""
     if scene.controller.structure != "multichannel":
         raise ValueError("--auto-lam supports controller.structure = 'multichannel' only")
-    p = CONTROLLERS[name].Params(**{k: v for k, v in scene.controller.params.items()
-                                    if k in {s["name"] for s in CONTROLLERS[name].Params.specs()}})
+    p = CONTROLLERS[name].Params(
+        **{
+            k: v
+            for k, v in scene.controller.params.items()
+            if k in {s["name"] for s in CONTROLLERS[name].Params.specs()}
+        }
+    )
     coefficients, lines = None, None
     if p.predictor == "lines":  # the line set exactly as the controller builds it
         ctrl = Testbed(scene, ident).controller(None)
@@ -261,8 +315,7 @@ def _auto_lam_scene(scene: Scene, name: str, ident, plant_model, fs: float):
     elif p.predictor != "hold":
         coefficients = np.zeros((ident.path.n_err, p.predictor_order))
         coefficients[:, 0] = 1.0  # the adaptive predictor's start
-    pick = la.auto_lambda(ident.arx, p.alpha, p.horizon, fs, plant=plant_model, coefficients=coefficients,
-                          lines=lines)
+    pick = la.auto_lambda(ident.arx, p.alpha, p.horizon, fs, plant=plant_model, coefficients=coefficients, lines=lines)
     return scene.with_controller(name, lam=pick.lam), pick.tried
 
 
@@ -274,5 +327,7 @@ def unstable_feedback_warning(ctrl, ident) -> str | None:
     if rho < 1.0:
         return None
     first = ctrl.controllers[0] if hasattr(ctrl, "controllers") else ctrl
-    return (f"warning: {first.name} feedback with lam={first.params.lam:g} is predicted UNSTABLE on the identified "
-            f"control path (closed-loop spectral radius {rho:.4f} >= 1); try `mslms design SCENE --auto-lam`")
+    return (
+        f"warning: {first.name} feedback with lam={first.params.lam:g} is predicted UNSTABLE on the identified "
+        f"control path (closed-loop spectral radius {rho:.4f} >= 1); try `mslms design SCENE --auto-lam`"
+    )

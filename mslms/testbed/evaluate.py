@@ -45,31 +45,49 @@ def summarize(r: SimResult) -> dict:
         a_on = tone_amplitudes(r.error[on], o * f_on, r.control_hz, fundamental_hz=f_on)
         att_off_on = ratio_db(a_off, a_on, 1e-12)
         for i, (label, order) in enumerate(orders):
-            tones.append({"label": label, "order": round(order, 6), "freq_hz": round(order * f_on, 4),
-                          "attenuation_db": {s: _num(att_off_on[i, j]) for j, s in enumerate(r.error_names)}})
+            tones.append(
+                {
+                    "label": label,
+                    "order": round(order, 6),
+                    "freq_hz": round(order * f_on, 4),
+                    "attenuation_db": {s: _num(att_off_on[i, j]) for j, s in enumerate(r.error_names)},
+                }
+            )
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
     t_conv = None
     if not r.diverged and r.n_samples - r.n_off > 0:
         e_on = r.error[r.n_off :]
         dur = e_on.shape[0] / r.control_hz
-        t_conv = convergence_time_s(e_on, r.control_hz, 0.0, tol_db=1.0, smooth_s=min(0.05, dur / 10),
-                                    final_window_s=min(0.5, dur / 4))
+        t_conv = convergence_time_s(
+            e_on, r.control_hz, 0.0, tol_db=1.0, smooth_s=min(0.05, dur / 10), final_window_s=min(0.5, dur / 4)
+        )
     eff = effort(r.drive[r.n_off :], r.drive_limits) if r.n_samples > r.n_off else None
     sim_s = r.n_samples / r.control_hz
     return {
         "scene": r.scene.name,
         "controller": r.controller,
         "diverged": r.diverged,
-        "divergence": None if not r.diverged else {"time_s": round(r.divergence_index / r.control_hz, 6),
-                                                   "reason": r.divergence_reason},
+        "divergence": None
+        if not r.diverged
+        else {"time_s": round(r.divergence_index / r.control_hz, 6), "reason": r.divergence_reason},
         "tones": tones,
         "broadband_attenuation_db": {s: _num(v) for s, v in zip(r.error_names, bb, strict=True)},
         "convergence_time_s": None if t_conv is None else round(float(t_conv), 4),
-        "effort": None if eff is None else {"rms_v": _num(eff["rms_v"]), "peak_v": _num(eff["peak_v"]),
-                                             "saturated_fraction": _num(eff["saturated_fraction"])},
+        "effort": None
+        if eff is None
+        else {
+            "rms_v": _num(eff["rms_v"]),
+            "peak_v": _num(eff["peak_v"]),
+            "saturated_fraction": _num(eff["saturated_fraction"]),
+        },
         "identification_fit_db": r.identification_fit_db,
-        "sim": {"physics_hz": r.physics_hz, "control_hz": r.control_hz, "duration_s": round(sim_s, 6),
-                "wall_s": round(r.wall_s, 3), "realtime_factor": round(sim_s / r.loop_wall_s, 3)},
+        "sim": {
+            "physics_hz": r.physics_hz,
+            "control_hz": r.control_hz,
+            "duration_s": round(sim_s, 6),
+            "wall_s": round(r.wall_s, 3),
+            "realtime_factor": round(sim_s / r.loop_wall_s, 3),
+        },
     }
 
 
@@ -82,9 +100,15 @@ def tone_table(summary: dict) -> str:
     """Per-tone attenuation table (dB, positive = reduced) for stdout."""
     sensors = list(summary["broadband_attenuation_db"])
     head = f"{'line':<12}{'f, Hz':>9}" + "".join(f"{s:>13}" for s in sensors)
-    lines = [f"{summary['scene']}: controller {summary['controller']}"
-             + ("  ** DIVERGED: " + summary["divergence"]["reason"] + f" at t = {summary['divergence']['time_s']} s"
-                if summary["diverged"] else ""), head]
+    lines = [
+        f"{summary['scene']}: controller {summary['controller']}"
+        + (
+            "  ** DIVERGED: " + summary["divergence"]["reason"] + f" at t = {summary['divergence']['time_s']} s"
+            if summary["diverged"]
+            else ""
+        ),
+        head,
+    ]
     for t in summary["tones"]:
         cells = "".join(f"{_fmt(t['attenuation_db'][s]):>13}" for s in sensors)
         lines.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
@@ -93,8 +117,9 @@ def tone_table(summary: dict) -> str:
     eff = summary["effort"]
     if eff:
         lines.append(f"effort: rms {eff['rms_v']} V, peak {eff['peak_v']} V, saturated {eff['saturated_fraction']}")
-    lines.append(f"convergence time: {summary['convergence_time_s']} s;  "
-                 f"real-time factor {summary['sim']['realtime_factor']}")
+    lines.append(
+        f"convergence time: {summary['convergence_time_s']} s;  real-time factor {summary['sim']['realtime_factor']}"
+    )
     return "\n".join(lines)
 
 
@@ -113,8 +138,10 @@ def compare_table(summaries: dict[str, dict]) -> str:
         out.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
     cells = "".join(f"{_mean_worst(summaries[n]['broadband_attenuation_db']):>16}" for n in names)
     out.append(f"{'broadband':<12}{'':>9}{cells}")
-    out.append(f"{'rms drive V':<21}" + "".join(
-        f"{(summaries[n]['effort'] or {}).get('rms_v', 0.0) or 0.0:>16.2f}" for n in names))
+    out.append(
+        f"{'rms drive V':<21}"
+        + "".join(f"{(summaries[n]['effort'] or {}).get('rms_v', 0.0) or 0.0:>16.2f}" for n in names)
+    )
     out.append(f"{'diverged':<21}" + "".join(f"{('YES' if summaries[n]['diverged'] else 'no'):>16}" for n in names))
     return "\n".join(out)
 

@@ -47,11 +47,19 @@ class PathIdentification:
     def diagonal(self, i: int) -> PathIdentification:
         """The SISO path actuator i -> sensor i (decentralised control)."""
         fir = self.path.fir[i : i + 1, i : i + 1]
-        arx = ARXModel.fit(self.drive[: self.n_fit, i], self.error[: self.n_fit, i], self.arx.a.shape[0],
-                           self.arx.b.shape[0])
-        return PathIdentification(path=ControlPath(fir=fir), arx=arx, fir_fit_db=self.fir_fit_db[i : i + 1],
-                                  arx_fit_db=self.arx_fit_db[i : i + 1], drive=self.drive[:, i : i + 1],
-                                  error=self.error[:, i : i + 1], n_fit=self.n_fit, control_hz=self.control_hz)
+        arx = ARXModel.fit(
+            self.drive[: self.n_fit, i], self.error[: self.n_fit, i], self.arx.a.shape[0], self.arx.b.shape[0]
+        )
+        return PathIdentification(
+            path=ControlPath(fir=fir),
+            arx=arx,
+            fir_fit_db=self.fir_fit_db[i : i + 1],
+            arx_fit_db=self.arx_fit_db[i : i + 1],
+            drive=self.drive[:, i : i + 1],
+            error=self.error[:, i : i + 1],
+            n_fit=self.n_fit,
+            control_hz=self.control_hz,
+        )
 
 
 def fit_fir(u: np.ndarray, e: np.ndarray, taps: int) -> np.ndarray:
@@ -80,8 +88,9 @@ def _fit_db(e: np.ndarray, pred: np.ndarray) -> np.ndarray:
     return 10.0 * np.log10(np.sum((e - pred) ** 2, axis=0) / np.maximum(np.sum(e**2, axis=0), 1e-300))
 
 
-def identify_control_path(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, taps: int, na: int, nb: int,
-                          holdout: float, seed: int) -> PathIdentification:
+def identify_control_path(
+    loop: ClosedLoop, n_ticks: int, probe_rms_v: float, taps: int, na: int, nb: int, holdout: float, seed: int
+) -> PathIdentification:
     """Probe every actuator at once with independent white noise from the plant's current state.
 
     The plant state is restored afterwards, so identification does not disturb the run that follows.
@@ -103,8 +112,16 @@ def identify_control_path(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, ta
     path = ControlPath(fir=h)
     fir_db = _fit_db(e[n_fit:], path.response(u)[n_fit:])
     arx_db = _fit_db(e[n_fit:], arx.simulate(u)[n_fit:])
-    return PathIdentification(path=path, arx=arx, fir_fit_db=fir_db, arx_fit_db=arx_db, drive=u,
-                              error=e, n_fit=n_fit, control_hz=loop.control_hz)
+    return PathIdentification(
+        path=path,
+        arx=arx,
+        fir_fit_db=fir_db,
+        arx_fit_db=arx_db,
+        drive=u,
+        error=e,
+        n_fit=n_fit,
+        control_hz=loop.control_hz,
+    )
 
 
 def linearization_check(plant, n_steps: int = 4000, probe_v: float = 1.0, seed: int = 0, eps: float = 1e-6) -> dict:
@@ -127,8 +144,10 @@ def linearization_check(plant, n_steps: int = 4000, probe_v: float = 1.0, seed: 
     A, B, C, D = plant.linearize(eps)
     z = np.linalg.eigvals(A)
     s = np.log(z.astype(complex)) / plant.dt
-    modes = sorted(({"freq_hz": float(abs(v) / (2 * np.pi)), "zeta": float(-v.real / abs(v))}
-                    for v in s if v.imag > 1e-6), key=lambda m: m["freq_hz"])
+    modes = sorted(
+        ({"freq_hz": float(abs(v) / (2 * np.pi)), "zeta": float(-v.real / abs(v))} for v in s if v.imag > 1e-6),
+        key=lambda m: m["freq_hz"],
+    )
     rng = np.random.default_rng(np.random.SeedSequence([seed, 31]))
     act = plant.actuator_ids(plant.actuator_names)
     err = plant.sensor_indices(plant.error_names)
@@ -150,5 +169,14 @@ def linearization_check(plant, n_steps: int = 4000, probe_v: float = 1.0, seed: 
         pred[k] = Cs @ x + Ds @ u[k]
         x = A @ x + Bu @ u[k]
     fit = _fit_db(sim, pred)
-    return {"max_abs_eig": float(np.max(np.abs(z))), "modes": modes, "fit_db": fit.tolist(), "A": A, "B": B,
-            "C": C, "D": D, "simulated": sim, "predicted": pred}
+    return {
+        "max_abs_eig": float(np.max(np.abs(z))),
+        "modes": modes,
+        "fit_db": fit.tolist(),
+        "A": A,
+        "B": B,
+        "C": C,
+        "D": D,
+        "simulated": sim,
+        "predicted": pred,
+    }

@@ -59,8 +59,15 @@ class ClosedLoop:
         Seeds the sensor noise.
     """
 
-    def __init__(self, plant: MujocoPlant, divider: int, delay: int = 1, noise_rms: float = 0.0,
-                 antialias_hz: float = 0.0, seed: int = 0):
+    def __init__(
+        self,
+        plant: MujocoPlant,
+        divider: int,
+        delay: int = 1,
+        noise_rms: float = 0.0,
+        antialias_hz: float = 0.0,
+        seed: int = 0,
+    ):
         self.plant = plant
         self.divider = int(divider)
         self.delay = int(delay)
@@ -80,12 +87,16 @@ class ClosedLoop:
         if excitation is not None:
             width = 1 if excitation.ndim == 1 else excitation.shape[1]
             if excitation.shape[0] != n * self.divider or width != len(p.excitation_names):
-                raise ValueError(f"excitation must have shape ({n * self.divider}, {len(p.excitation_names)}) "
-                                 f"(physics steps, excitation channels), got {excitation.shape}")
+                raise ValueError(
+                    f"excitation must have shape ({n * self.divider}, {len(p.excitation_names)}) "
+                    f"(physics steps, excitation channels), got {excitation.shape}"
+                )
         if controller is not None:
             if (controller.n_act, controller.n_err) != (p.n_act, p.n_err):
-                raise ValueError(f"controller has M={controller.n_act}, L={controller.n_err}; the plant has "
-                                 f"M={p.n_act} actuators and L={p.n_err} error sensors")
+                raise ValueError(
+                    f"controller has M={controller.n_act}, L={controller.n_err}; the plant has "
+                    f"M={p.n_act} actuators and L={p.n_err} error sensors"
+                )
             if reference is None or reference.shape != (n, controller.n_refs):
                 shape = None if reference is None else reference.shape
                 raise ValueError(f"reference must have shape ({n}, {controller.n_refs}), got {shape}")
@@ -98,8 +109,16 @@ class ClosedLoop:
         self._filtered = np.zeros(self.plant.n_err)
         self._tick = 0
 
-    def run(self, n: int, excitation=None, reference=None, controller=None, probe=None,
-            record_divider: int = 1, on_block=None) -> LoopRecord:
+    def run(
+        self,
+        n: int,
+        excitation=None,
+        reference=None,
+        controller=None,
+        probe=None,
+        record_divider: int = 1,
+        on_block=None,
+    ) -> LoopRecord:
         """Run ``n`` control ticks.
 
         Parameters

@@ -128,5 +128,3 @@ def _saved_scene(data: dict, where: Path) -> Scene:
     head = data.get("scene", {})
     path = head.pop("path", "") or f"{where} (scene)"
     return scene_from_mapping(data, str(path))
-
-

@@ -75,8 +75,11 @@ class PlantSection:
         if not self.error_sensors:
             err("error_sensors", self.error_sensors, "a non-empty list of sensor names")
         if len(self.excitation_gains) != len(self.excitation_channels):
-            err("excitation_gains", self.excitation_gains,
-                f"one gain per excitation channel ({len(self.excitation_channels)})")
+            err(
+                "excitation_gains",
+                self.excitation_gains,
+                f"one gain per excitation channel ({len(self.excitation_channels)})",
+            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -201,8 +204,13 @@ class TransmissibilitySection:
 
 
 SECTIONS: dict[str, type] = {
-    "sim": SimSection, "plant": PlantSection, "excitation": ExcitationSection, "sensing": SensingSection,
-    "reference": ReferenceSection, "controller": ControllerSection, "identification": IdentificationSection,
+    "sim": SimSection,
+    "plant": PlantSection,
+    "excitation": ExcitationSection,
+    "sensing": SensingSection,
+    "reference": ReferenceSection,
+    "controller": ControllerSection,
+    "identification": IdentificationSection,
     "transmissibility": TransmissibilitySection,
 }
 
@@ -243,14 +251,21 @@ class Scene:
         from ..control import CONTROLLERS
 
         if name != "off" and name not in CONTROLLERS:
-            raise SceneError(f"{self.path or '<scene>'}: controller {name!r} is invalid; must be one of off, "
-                             f"{', '.join(CONTROLLERS)}")
+            raise SceneError(
+                f"{self.path or '<scene>'}: controller {name!r} is invalid; must be one of off, "
+                f"{', '.join(CONTROLLERS)}"
+            )
         valid = {f.name for f in fields(CONTROLLERS[name].Params)} if name != "off" else set()
         tuned = self.controller.tuning.get(name, {})
         params = {k: v for k, v in self.controller.params.items() if k in valid} | tuned | params
-        ctrl = ControllerSection(name=name, structure=self.controller.structure, limit_v=self.controller.limit_v,
-                                 filtered_reference=self.controller.filtered_reference, params=params,
-                                 tuning=self.controller.tuning)
+        ctrl = ControllerSection(
+            name=name,
+            structure=self.controller.structure,
+            limit_v=self.controller.limit_v,
+            filtered_reference=self.controller.filtered_reference,
+            params=params,
+            tuning=self.controller.tuning,
+        )
         _check_controller(ctrl, self.path or "<scene>")
         return Scene(**{**{f.name: getattr(self, f.name) for f in fields(self)}, "controller": ctrl})
 
@@ -281,8 +296,9 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     for key, value in overrides or []:
         section, _, name = key.partition(".")
         if not name or section not in (*SECTIONS, "scene"):
-            raise SceneError(f"{where}: override {key!r} must be section.key with section one of "
-                             f"{', '.join(('scene', *SECTIONS))}")
+            raise SceneError(
+                f"{where}: override {key!r} must be section.key with section one of {', '.join(('scene', *SECTIONS))}"
+            )
         data.setdefault(section, {})[name] = value
     unknown = sorted(set(data) - {"scene", *SECTIONS})
     if unknown:
@@ -295,8 +311,12 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     for name, cls in SECTIONS.items():
         sections[name] = _section(cls, name, data.get(name, {}), where)
     _check_controller(sections["controller"], where)
-    return Scene(name=str(head.get("name", Path(where).stem)), description=str(head.get("description", "")),
-                 path=where if where != "<scene>" else "", **sections)
+    return Scene(
+        name=str(head.get("name", Path(where).stem)),
+        description=str(head.get("description", "")),
+        path=where if where != "<scene>" else "",
+        **sections,
+    )
 
 
 def _section(cls, name: str, raw: dict, where: str):
@@ -361,8 +381,10 @@ def _check_controller(c: ControllerSection, where: str) -> None:
         raise SceneError(f"{where}: controller.tuning must be a table of tables, got {c.tuning!r}")
     for name, params in c.tuning.items():
         if name not in CONTROLLERS or not isinstance(params, dict):
-            raise SceneError(f"{where}: controller.tuning.{name} is invalid; must be a table named after one of "
-                             f"{', '.join(CONTROLLERS)}")
+            raise SceneError(
+                f"{where}: controller.tuning.{name} is invalid; must be a table named after one of "
+                f"{', '.join(CONTROLLERS)}"
+            )
         valid = [f.name for f in fields(CONTROLLERS[name].Params)]
         for k in params:
             if k not in valid:
@@ -377,16 +399,18 @@ def _check_controller(c: ControllerSection, where: str) -> None:
             raise SceneError(f"{where}: controller 'off' takes no parameters, got {sorted(c.params)}")
         return
     if c.name not in CONTROLLERS:
-        raise SceneError(f"{where}: controller.name = {c.name!r} is invalid; must be one of off, "
-                         f"{', '.join(CONTROLLERS)}")
+        raise SceneError(
+            f"{where}: controller.name = {c.name!r} is invalid; must be one of off, {', '.join(CONTROLLERS)}"
+        )
     cls = CONTROLLERS[c.name]
     valid = [f.name for f in fields(cls.Params)]
     for k in c.params:
         if k not in valid:
-            raise SceneError(f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
-                             f"{', '.join(['name', 'structure', 'limit_v', 'filtered_reference', *valid])}")
+            raise SceneError(
+                f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
+                f"{', '.join(['name', 'structure', 'limit_v', 'filtered_reference', *valid])}"
+            )
     try:
         cls.Params(**c.params)
     except (ValueError, TypeError) as exc:
         raise SceneError(f"{where}: controller.{exc}") from None
-

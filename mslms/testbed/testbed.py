@@ -53,10 +53,16 @@ class Testbed:
     def plant(self, nominal: bool = False, settle: bool = True) -> MujocoPlant:
         """A new plant of the scene, settled; ``nominal`` ignores its mass/stiffness perturbation."""
         p = self.scene.plant
-        plant = MujocoPlant(self.scene.model_path(), p.actuators, p.error_sensors, p.monitor_sensors,
-                            p.excitation_channels, p.excitation_gains,
-                            mass_scale=1.0 if nominal else p.mass_scale,
-                            stiffness_scale=1.0 if nominal else p.stiffness_scale)
+        plant = MujocoPlant(
+            self.scene.model_path(),
+            p.actuators,
+            p.error_sensors,
+            p.monitor_sensors,
+            p.excitation_channels,
+            p.excitation_gains,
+            mass_scale=1.0 if nominal else p.mass_scale,
+            stiffness_scale=1.0 if nominal else p.stiffness_scale,
+        )
         if settle:
             plant.settle(self.scene.sim.settle_s)
         return plant
@@ -64,21 +70,39 @@ class Testbed:
     def loop(self, plant: MujocoPlant) -> ClosedLoop:
         """The scene's closed loop (divider, delay, sensor noise, anti-alias filter) around ``plant``."""
         s = self.scene
-        return ClosedLoop(plant, s.sim.control_divider, delay=s.sensing.delay_samples, noise_rms=s.sensing.noise_rms,
-                          antialias_hz=s.sensing.antialias_hz, seed=s.sim.seed)
+        return ClosedLoop(
+            plant,
+            s.sim.control_divider,
+            delay=s.sensing.delay_samples,
+            noise_rms=s.sensing.noise_rms,
+            antialias_hz=s.sensing.antialias_hz,
+            seed=s.sim.seed,
+        )
 
     def excitation(self, physics_hz: float, seed: int | None = None) -> GearMeshGenerator:
         """The scene's gear-mesh generator at the physics rate (seeded by the scene unless ``seed``)."""
         x = self.scene.excitation
         seed = self.scene.sim.seed if seed is None else seed
-        speed = SpeedProfile(kind=x.speed, shaft_hz=x.shaft_hz,
-                             end_shaft_hz=x.end_shaft_hz if x.speed == "ramp" else None,
-                             ramp_start_s=x.ramp_start_s, ramp_duration_s=x.ramp_duration_s,
-                             drift_rel_rms=x.drift_rel_rms, drift_time_s=x.drift_time_s, seed=seed)
-        spec = GearMeshSpec(teeth=x.teeth, harmonic_amplitudes_n=tuple(x.harmonic_amplitudes_n),
-                            am_depth=tuple(x.am_depth), fm_index_rad=tuple(x.fm_index_rad),
-                            noise_rms_n=x.noise_rms_n, impact_n=x.impact_n, impact_width_s=x.impact_width_s,
-                            seed=seed)
+        speed = SpeedProfile(
+            kind=x.speed,
+            shaft_hz=x.shaft_hz,
+            end_shaft_hz=x.end_shaft_hz if x.speed == "ramp" else None,
+            ramp_start_s=x.ramp_start_s,
+            ramp_duration_s=x.ramp_duration_s,
+            drift_rel_rms=x.drift_rel_rms,
+            drift_time_s=x.drift_time_s,
+            seed=seed,
+        )
+        spec = GearMeshSpec(
+            teeth=x.teeth,
+            harmonic_amplitudes_n=tuple(x.harmonic_amplitudes_n),
+            am_depth=tuple(x.am_depth),
+            fm_index_rad=tuple(x.fm_index_rad),
+            noise_rms_n=x.noise_rms_n,
+            impact_n=x.impact_n,
+            impact_width_s=x.impact_width_s,
+            seed=seed,
+        )
         return GearMeshGenerator(spec, speed, physics_hz)
 
     @staticmethod
@@ -108,8 +132,16 @@ class Testbed:
     def identify_on(self, loop: ClosedLoop) -> PathIdentification:
         """The scene's identification through ``loop`` from its plant's current (settled) state."""
         idn = self.scene.identification
-        return identify_control_path(loop, round(idn.duration_s * loop.control_hz), idn.probe_rms_v, idn.fir_taps,
-                                     idn.arx_na, idn.arx_nb, idn.holdout, self.scene.sim.seed)
+        return identify_control_path(
+            loop,
+            round(idn.duration_s * loop.control_hz),
+            idn.probe_rms_v,
+            idn.fir_taps,
+            idn.arx_na,
+            idn.arx_nb,
+            idn.holdout,
+            self.scene.sim.seed,
+        )
 
     @property
     def identification(self) -> PathIdentification:
@@ -162,8 +194,10 @@ class Testbed:
 
         if c.structure == "decentralized":
             if ident.path.n_act != ident.path.n_err:
-                raise ValueError(f"controller.structure = 'decentralized' pairs actuator m with sensor m and needs "
-                                 f"as many of each, got {ident.path.n_act} actuators and {ident.path.n_err} sensors")
+                raise ValueError(
+                    f"controller.structure = 'decentralized' pairs actuator m with sensor m and needs "
+                    f"as many of each, got {ident.path.n_act} actuators and {ident.path.n_err} sensors"
+                )
             return Decentralized([one(ident.diagonal(i)) for i in range(ident.path.n_act)])
         return one(ident)
 
@@ -191,8 +225,10 @@ class Testbed:
         loop = self.loop(plant)
         n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
         if n_off < 2 or n_on < 2:
-            raise SceneError(f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
-                             f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)")
+            raise SceneError(
+                f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
+                f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)"
+            )
         ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
         gen = self.excitation(physics_hz)
         n = n_off + n_on
@@ -221,9 +257,14 @@ class Testbed:
         while done < n_on:
             m = min(every, n_on - done)
             a = (n_off + done) * div
-            seg = loop.run(m, excitation=excitation[a : a + m * div],
-                           reference=reference[n_off + done : n_off + done + m], controller=ctrl,
-                           record_divider=s.record_divider, on_block=prog)
+            seg = loop.run(
+                m,
+                excitation=excitation[a : a + m * div],
+                reference=reference[n_off + done : n_off + done + m],
+                controller=ctrl,
+                record_divider=s.record_divider,
+                on_block=prog,
+            )
             segments.append(seg)
             if ctrl is not None:
                 weights.append(ctrl.weights)
@@ -258,8 +299,9 @@ class Testbed:
             reference_labels=list(self.tachometer().labels),
             lines=[(ln.label, ln.freq_hz) for ln in gen.lines()],
             drive_limits=plant.drive_limits,
-            identification_fit_db=None if ident is None else {"fir": ident.fir_fit_db.tolist(),
-                                                             "arx": ident.arx_fit_db.tolist()},
+            identification_fit_db=None
+            if ident is None
+            else {"fir": ident.fir_fit_db.tolist(), "arx": ident.arx_fit_db.tolist()},
             wall_s=time.perf_counter() - t_wall,
             loop_wall_s=loop_wall_s,
         )

@@ -68,12 +68,17 @@ def measure(scene: Scene, controlled: bool) -> dict:
         i = plant.monitor_names.index(top)
         frf = h1_frf(rec.monitor[sl][:, i], rec.error[sl][:, li], control_hz, nperseg=t.nperseg)
         label = f"{top}->{foot}"
-        out["h"][label], out["coherence"][label], out["unit"][label] = frf.h[:, 0], frf.coherence[:, 0], \
-            "(m/s^2)/(m/s^2)"
+        out["h"][label], out["coherence"][label], out["unit"][label] = (
+            frf.h[:, 0],
+            frf.coherence[:, 0],
+            "(m/s^2)/(m/s^2)",
+        )
         freq = frf.freq_hz
     if not out["h"]:
-        raise ValueError("no transmissibility path: the scene needs load cells (…_force) or gearbox-end "
-                         "accelerometers (top…) among plant.monitor_sensors")
+        raise ValueError(
+            "no transmissibility path: the scene needs load cells (…_force) or gearbox-end "
+            "accelerometers (top…) among plant.monitor_sensors"
+        )
     out["freq_hz"] = freq
     out["diverged"] = bool(ctrl is not None and ctrl.divergence is not None)
     return out
@@ -95,6 +100,11 @@ def transmissibility(scene: Scene, controller: str | None = None) -> dict:
             "controlled": None if active is None else np.abs(active["h"][label][keep]).tolist(),
             "controlled_coherence": None if active is None else active["coherence"][label][keep].tolist(),
         }
-    return {"scene": scene.name, "controller": name, "freq_hz": passive["freq_hz"][keep].tolist(), "paths": paths,
-            "diverged": bool(active and active["diverged"]),
-            "settings": asdict(scene.transmissibility)}
+    return {
+        "scene": scene.name,
+        "controller": name,
+        "freq_hz": passive["freq_hz"][keep].tolist(),
+        "paths": paths,
+        "diverged": bool(active and active["diverged"]),
+        "settings": asdict(scene.transmissibility),
+    }

@@ -31,10 +31,15 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a b of (..., 4) arrays."""
     aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
     bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -48,11 +53,14 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, float)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -98,8 +106,9 @@ def z_to_dir_quat(d: np.ndarray) -> np.ndarray:
 # ---- exaggeration ----------------------------------------------------------------------------------------
 
 
-def exaggerate_poses(xpos: np.ndarray, xquat: np.ndarray, xpos0: np.ndarray, xquat0: np.ndarray,
-                     factor: float) -> tuple[np.ndarray, np.ndarray]:
+def exaggerate_poses(
+    xpos: np.ndarray, xquat: np.ndarray, xpos0: np.ndarray, xquat0: np.ndarray, factor: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Body poses with their displacement from the settled poses (xpos0, xquat0) times ``factor``.
 
     Translation: p0 + factor (p - p0).  Rotation: q0 (q0* q)^factor (the rotation about the same axis by
@@ -154,17 +163,26 @@ def geom_specs(model: mujoco.MjModel) -> list[GeomSpec]:
     for i in range(model.ngeom):
         t = int(model.geom_type[i])
         if t not in GEOM_KINDS:
-            raise ValueError(f"geom {i} ({model.geom(i).name or 'unnamed'}): type {mujoco.mjtGeom(t).name} "
-                             "is not supported by the viewer")
+            raise ValueError(
+                f"geom {i} ({model.geom(i).name or 'unnamed'}): type {mujoco.mjtGeom(t).name} "
+                "is not supported by the viewer"
+            )
         rgba = model.geom_rgba[i]
         if model.geom_matid[i] >= 0 and np.allclose(rgba, [0.5, 0.5, 0.5, 1.0]):
             rgba = model.mat_rgba[model.geom_matid[i]]
-        out.append(GeomSpec(
-            id=i, name=model.geom(i).name or f"geom{i}", kind=GEOM_KINDS[t],
-            size=tuple(float(s) for s in model.geom_size[i]), body=int(model.geom_bodyid[i]),
-            pos=tuple(float(x) for x in model.geom_pos[i]), quat=tuple(float(x) for x in model.geom_quat[i]),
-            rgba=tuple(float(x) for x in rgba), mesh_id=int(model.geom_dataid[i]) if t == mujoco.mjtGeom.mjGEOM_MESH
-            else -1))
+        out.append(
+            GeomSpec(
+                id=i,
+                name=model.geom(i).name or f"geom{i}",
+                kind=GEOM_KINDS[t],
+                size=tuple(float(s) for s in model.geom_size[i]),
+                body=int(model.geom_bodyid[i]),
+                pos=tuple(float(x) for x in model.geom_pos[i]),
+                quat=tuple(float(x) for x in model.geom_quat[i]),
+                rgba=tuple(float(x) for x in rgba),
+                mesh_id=int(model.geom_dataid[i]) if t == mujoco.mjtGeom.mjGEOM_MESH else -1,
+            )
+        )
     return out
 
 
@@ -196,8 +214,10 @@ def geom_mesh(spec: GeomSpec, model: mujoco.MjModel | None = None, plane_half_si
         m = spec.mesh_id
         va, vn = model.mesh_vertadr[m], model.mesh_vertnum[m]
         fa, fn = model.mesh_faceadr[m], model.mesh_facenum[m]
-        return (np.asarray(model.mesh_vert[va : va + vn], np.float32),
-                np.asarray(model.mesh_face[fa : fa + fn], np.uint32))
+        return (
+            np.asarray(model.mesh_vert[va : va + vn], np.float32),
+            np.asarray(model.mesh_face[fa : fa + fn], np.uint32),
+        )
     else:  # pragma: no cover - geom_specs filters the kinds
         raise ValueError(spec.kind)
     return np.asarray(tm.vertices, np.float32), np.asarray(tm.faces, np.uint32)
@@ -242,9 +262,15 @@ def tendon_specs(model: mujoco.MjModel) -> list[TendonSpec]:
         sites = tuple(int(model.wrap_objid[a + j]) for j in range(n) if int(types[j]) == site)
         if len(sites) < 2:
             continue
-        out.append(TendonSpec(id=t, name=model.tendon(t).name or f"tendon{t}", site_ids=sites,
-                              radius=max(float(model.tendon_width[t]), 1e-3),
-                              rgba=tuple(float(x) for x in model.tendon_rgba[t])))
+        out.append(
+            TendonSpec(
+                id=t,
+                name=model.tendon(t).name or f"tendon{t}",
+                site_ids=sites,
+                radius=max(float(model.tendon_width[t]), 1e-3),
+                rgba=tuple(float(x) for x in model.tendon_rgba[t]),
+            )
+        )
     return out
 
 
@@ -305,8 +331,15 @@ def sensor_site(model: mujoco.MjModel, spec: str) -> tuple[int, int]:
     return int(model.sensor_objid[i]), {"x": 0, "y": 1, "z": 2}.get(axis or "z", 2)
 
 
-def arrow_points(model: mujoco.MjModel, sites: list[tuple[int, int]], values: np.ndarray, scale_m: float,
-                 xpos: np.ndarray, xquat: np.ndarray, min_length_m: float = 0.0) -> np.ndarray:
+def arrow_points(
+    model: mujoco.MjModel,
+    sites: list[tuple[int, int]],
+    values: np.ndarray,
+    scale_m: float,
+    xpos: np.ndarray,
+    xquat: np.ndarray,
+    min_length_m: float = 0.0,
+) -> np.ndarray:
     """(n, 2, 3) start/end points: arrows from each site along its sensing axis, length scale_m * value."""
     ids = [s for s, _ in sites]
     pos, quat = site_world_poses(model, ids, xpos, xquat)
@@ -317,13 +350,15 @@ def arrow_points(model: mujoco.MjModel, sites: list[tuple[int, int]], values: np
 
 # ---- colours ---------------------------------------------------------------------------------------------
 
-_STOPS = np.array([
-    [0.00, 40, 60, 190],
-    [0.25, 30, 170, 230],
-    [0.50, 60, 200, 90],
-    [0.75, 245, 205, 40],
-    [1.00, 220, 40, 30],
-])
+_STOPS = np.array(
+    [
+        [0.00, 40, 60, 190],
+        [0.25, 30, 170, 230],
+        [0.50, 60, 200, 90],
+        [0.75, 245, 205, 40],
+        [1.00, 220, 40, 30],
+    ]
+)
 
 
 def colormap(values, vmin: float, vmax: float) -> np.ndarray:
@@ -355,15 +390,19 @@ def legend_html(vmin: float, vmax: float, label: str, values: dict[str, float] |
         cells = []
         for k, v in values.items():
             r, g, b = colormap([v], vmin, vmax)[0]
-            cells.append(f'<span style="display:inline-block;margin-right:8px">'
-                         f'<span style="display:inline-block;width:10px;height:10px;background:rgb({r},{g},{b});'
-                         f'margin-right:3px"></span>{k}: {v:.4g}</span>')
+            cells.append(
+                f'<span style="display:inline-block;margin-right:8px">'
+                f'<span style="display:inline-block;width:10px;height:10px;background:rgb({r},{g},{b});'
+                f'margin-right:3px"></span>{k}: {v:.4g}</span>'
+            )
         rows = f'<div style="font-size:0.8em;margin-top:4px">{"".join(cells)}</div>'
-    return (f'<div style="font-size:0.85em">{label}'
-            f'<div style="height:12px;border-radius:3px;background:linear-gradient(to right, {stops})"></div>'
-            f'<div style="display:flex;justify-content:space-between;font-size:0.8em">'
-            f'<span>{vmin:.3g}</span><span>{0.5 * (vmin + vmax):.3g}</span><span>{vmax:.3g}</span></div>'
-            f'{rows}</div>')
+    return (
+        f'<div style="font-size:0.85em">{label}'
+        f'<div style="height:12px;border-radius:3px;background:linear-gradient(to right, {stops})"></div>'
+        f'<div style="display:flex;justify-content:space-between;font-size:0.8em">'
+        f"<span>{vmin:.3g}</span><span>{0.5 * (vmin + vmax):.3g}</span><span>{vmax:.3g}</span></div>"
+        f"{rows}</div>"
+    )
 
 
 def rgb255(rgba) -> tuple[int, int, int]:

@@ -153,8 +153,14 @@ class LiveSim:
 
     kind = "live"
 
-    def __init__(self, scene: Scene, controller: str | None = None, identification=None, chunk_s: float = 0.01,
-                 shadow: bool = True):
+    def __init__(
+        self,
+        scene: Scene,
+        controller: str | None = None,
+        identification=None,
+        chunk_s: float = 0.01,
+        shadow: bool = True,
+    ):
         from ..testbed.testbed import Testbed
 
         self.scene = scene
@@ -429,8 +435,12 @@ class LiveSim:
         ntr = max(2, round(TRACE_S * fs))
         tr = self._err.last(ntr)
         trace_t = (self._ticks - tr.shape[0] + np.arange(tr.shape[0])) / fs
-        lines = [(ln.label, ln.freq_hz) for ln in self.gen.lines() if 0 < ln.freq_hz < fs / 2
-                 and (ln.kind == "harmonic" or not np.isfinite(ln.amplitude_n) or ln.amplitude_n > 0)]
+        lines = [
+            (ln.label, ln.freq_hz)
+            for ln in self.gen.lines()
+            if 0 < ln.freq_hz < fs / 2
+            and (ln.kind == "harmonic" or not np.isfinite(ln.amplitude_n) or ln.amplitude_n > 0)
+        ]
         if len(lines) > 12:  # keep the mesh harmonics, then the strongest sidebands
             strength = {ln.freq_hz: (ln.kind != "harmonic", -np.nan_to_num(ln.amplitude_n)) for ln in self.gen.lines()}
             lines = sorted(sorted(lines, key=lambda lf: strength[lf[1]])[:12], key=lambda lf: lf[1])
@@ -445,17 +455,39 @@ class LiveSim:
             atten = np.full(len(lines), np.nan)
         div = None if self.ctrl is None else self.ctrl.divergence
         snap = Snapshot(
-            t_s=self._ticks / fs, xpos=d.xpos.copy(), xquat=d.xquat.copy(),
+            t_s=self._ticks / fs,
+            xpos=d.xpos.copy(),
+            xquat=d.xquat.copy(),
             tendon_points=[d.site_xpos[list(s)].copy() for s in self.tendon_sites],
-            strut_rms=strut, strut_rms_off=strut_off, foot_rms=foot, foot_rms_off=foot_off,
-            drive_rms=rms(self._drv), trace_t=trace_t, trace=tr.copy(), spec_f=f, spec_now_db=now_db,
-            spec_off_db=off_db, lines=lines, atten_db=atten, rtf=self._rtf, capacity=self._capacity,
-            controller=self._name, enabled=self.enabled, paused=self.paused, speed=self.speed,
-            shaft_hz=self.gen.shaft_hz, amplitude_scale=self.gen.amplitude_scale,
+            strut_rms=strut,
+            strut_rms_off=strut_off,
+            foot_rms=foot,
+            foot_rms_off=foot_off,
+            drive_rms=rms(self._drv),
+            trace_t=trace_t,
+            trace=tr.copy(),
+            spec_f=f,
+            spec_now_db=now_db,
+            spec_off_db=off_db,
+            lines=lines,
+            atten_db=atten,
+            rtf=self._rtf,
+            capacity=self._capacity,
+            controller=self._name,
+            enabled=self.enabled,
+            paused=self.paused,
+            speed=self.speed,
+            shaft_hz=self.gen.shaft_hz,
+            amplitude_scale=self.gen.amplitude_scale,
             sidebands=self.gen.sidebands_enabled,
-            divergence=None if div is None else f"{self._name} diverged at t = "
+            divergence=None
+            if div is None
+            else f"{self._name} diverged at t = "
             f"{div.index / fs:.3f} s after (re)start: {div.reason}; drive zeroed (reset or change a parameter)",
-            message=self.message, params=dict(self.params.get(self._name, {})), chunks=self._chunks)
+            message=self.message,
+            params=dict(self.params.get(self._name, {})),
+            chunks=self._chunks,
+        )
         with self._lock:
             self._snap = snap
 

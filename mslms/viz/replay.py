@@ -59,8 +59,11 @@ class ReplaySource:
         rd = max(1, r.record_divider)
         nrms = max(1, round(RMS_WINDOW_S * fs))
         mo = r.monitor[max(0, (n_off - nrms) // rd) : max(1, n_off // rd)]
-        self._strut_off = (np.sqrt(np.mean(mo[:, self.load_cells] ** 2, axis=0)) if self.load_cells and mo.size
-                           else np.full(len(self.struts), np.nan))
+        self._strut_off = (
+            np.sqrt(np.mean(mo[:, self.load_cells] ** 2, axis=0))
+            if self.load_cells and mo.size
+            else np.full(len(self.struts), np.nan)
+        )
         eo = r.error[max(0, n_off - nrms) : max(1, n_off)]
         self._foot_off = np.sqrt(np.mean(eo**2, axis=0))
         self._spec_off = spectrum_db(self._off, fs)[1] if self._off.shape[0] >= 16 else None
@@ -137,8 +140,11 @@ class ReplaySource:
         foot = np.sqrt(np.mean(e**2, axis=0))
         rd = max(1, r.record_divider)
         m = r.monitor[max(0, (k - nrms) // rd) : max(1, k // rd)]
-        strut = (np.sqrt(np.mean(m[:, self.load_cells] ** 2, axis=0)) if self.load_cells and m.size
-                 else np.full(len(self.struts), np.nan))
+        strut = (
+            np.sqrt(np.mean(m[:, self.load_cells] ** 2, axis=0))
+            if self.load_cells and m.size
+            else np.full(len(self.struts), np.nan)
+        )
         dr = r.drive[max(0, k - nrms) : k]
         ntr = max(2, round(TRACE_S * fs))
         tr = r.error[max(0, k - ntr) : k]
@@ -152,18 +158,41 @@ class ReplaySource:
             now_db = spectrum_db(x, fs)[1] if x.shape[0] == SPECTRUM_N else np.full(f.shape, np.nan)
             off_db = np.full(f.shape, np.nan)
         a = self._amps(x)
-        atten = (20 * np.log10(np.maximum(self._amp_off, 1e-30) / np.maximum(a, 1e-30))
-                 if a is not None and self._amp_off is not None else np.full(len(self.lines), np.nan))
+        atten = (
+            20 * np.log10(np.maximum(self._amp_off, 1e-30) / np.maximum(a, 1e-30))
+            if a is not None and self._amp_off is not None
+            else np.full(len(self.lines), np.nan)
+        )
         on = k > r.n_off
         div = None
         if r.divergence_index is not None and k >= r.divergence_index:
             div = f"{r.controller} diverged at t = {r.divergence_index / fs:.3f} s: {r.divergence_reason}"
         return Snapshot(
-            t_s=k / fs, xpos=self.settled_xpos, xquat=self.settled_xquat, tendon_points=self._points,
-            strut_rms=strut, strut_rms_off=self._strut_off, foot_rms=foot, foot_rms_off=self._foot_off,
-            drive_rms=np.sqrt(np.mean(dr**2, axis=0)), trace_t=trace_t, trace=tr, spec_f=f, spec_now_db=now_db,
-            spec_off_db=off_db, lines=self.lines, atten_db=atten, rtf=self.speed if not self.paused else 0.0,
-            capacity=float("inf"), controller=r.controller, enabled=on, paused=self.paused, speed=self.speed,
+            t_s=k / fs,
+            xpos=self.settled_xpos,
+            xquat=self.settled_xquat,
+            tendon_points=self._points,
+            strut_rms=strut,
+            strut_rms_off=self._strut_off,
+            foot_rms=foot,
+            foot_rms_off=self._foot_off,
+            drive_rms=np.sqrt(np.mean(dr**2, axis=0)),
+            trace_t=trace_t,
+            trace=tr,
+            spec_f=f,
+            spec_now_db=now_db,
+            spec_off_db=off_db,
+            lines=self.lines,
+            atten_db=atten,
+            rtf=self.speed if not self.paused else 0.0,
+            capacity=float("inf"),
+            controller=r.controller,
+            enabled=on,
+            paused=self.paused,
+            speed=self.speed,
             shaft_hz=float(r.shaft_hz[min(k, len(r.shaft_hz)) - 1]) if len(r.shaft_hz) else float("nan"),
-            amplitude_scale=1.0, sidebands=True, divergence=div,
-            message=f"replay of {self.path} ({'control on' if on else 'control-off baseline window'})")
+            amplitude_scale=1.0,
+            sidebands=True,
+            divergence=div,
+            message=f"replay of {self.path} ({'control on' if on else 'control-off baseline window'})",
+        )
