@@ -32,9 +32,13 @@ def _long_run(seconds: float) -> dict:
     scene = load_scene(SCENE, [("sim.on_s", seconds), ("sim.off_s", 0.5)]).with_controller("mpsm-lms")
     t = time.perf_counter()
     r = simulate(scene)
-    return {"sim_s": r.duration_s, "wall_s": time.perf_counter() - t, "loop_wall_s": r.loop_wall_s,
-            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-            "diverged": r.diverged}
+    return {
+        "sim_s": r.duration_s,
+        "wall_s": time.perf_counter() - t,
+        "loop_wall_s": r.loop_wall_s,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "diverged": r.diverged,
+    }
 
 
 def main():
@@ -92,12 +96,15 @@ def main():
     for label, dt in rows:
         print(f"{label:<58}{dt * 1e6:>9.2f}{1 / dt:>11,.0f}{1 / (dt * physics_hz):>13.2f}{dt / bare:>8.2f}")
 
-    out = subprocess.run([sys.executable, __file__, "--child", str(args.long_s)], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(args.long_s)], capture_output=True, text=True, check=True
+    )
     long = json.loads(out.stdout.strip().splitlines()[-1])
-    print(f"\nsimulate(): {long['sim_s']:.1f} s simulated (MPSM-LMS, all channels kept at the control rate) in "
-          f"{long['wall_s']:.1f} s wall ({long['sim_s'] / long['loop_wall_s']:.2f} x real time in the loop), "
-          f"peak RSS {long['peak_rss_mib']:.0f} MiB, diverged: {long['diverged']}")
+    print(
+        f"\nsimulate(): {long['sim_s']:.1f} s simulated (MPSM-LMS, all channels kept at the control rate) in "
+        f"{long['wall_s']:.1f} s wall ({long['sim_s'] / long['loop_wall_s']:.2f} x real time in the loop), "
+        f"peak RSS {long['peak_rss_mib']:.0f} MiB, diverged: {long['diverged']}"
+    )
 
 
 if __name__ == "__main__":
