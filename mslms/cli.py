@@ -339,15 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="use the smallest lam with a stable loop and modulus margin >= 0.5 (printed)",
     )
-    pd.add_argument("--out", default="results/design", help="output folder (default: results/design)")
-    pd.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a scene value, e.g. --set controller.lam=100 (repeatable)",
-    )
-    pd.add_argument("--no-figures", action="store_true", help="skip the PNG figure")
+    _common(pd, "results/design")
     pd.set_defaults(func=_cmd_design)
     pv = sub.add_parser("view", help="interactive 3D viewer in the browser (viser): live simulation or --replay")
     pv.add_argument("scene", nargs="?", help="scene file (not needed with --replay)")

@@ -14,6 +14,7 @@ in ``test_control_oracles`` (the ``*-lines-*`` cases); its state space in ``test
 
 import numpy as np
 import pytest
+from arx_models import mimo_model, siso_model
 
 import mslms.control as mc
 from mslms.control import kernels as K
@@ -21,22 +22,6 @@ from mslms.control.mpsmc import design_mpsmc_lines
 
 FS = 1000.0
 LINES = (37.0, 120.0, 250.0)
-
-
-def siso_model() -> mc.ARXModel:
-    """e_k = 1.5 e_{k-1} - 0.8 e_{k-2} + 0.6 u_{k-1} + 0.3 u_{k-2}: one-sample delay."""
-    return mc.ARXModel(a=np.array([[[-1.5]], [[0.8]]]), b=np.array([[[0.0]], [[0.6]], [[0.3]]]))
-
-
-def mimo_model(seed: int = 3) -> mc.ARXModel:
-    rng = np.random.default_rng(seed)
-    a = np.zeros((2, 2, 2))
-    a[0] = -1.2 * np.eye(2) + 0.05 * rng.standard_normal((2, 2))
-    a[1] = 0.5 * np.eye(2)
-    b = np.zeros((3, 2, 2))
-    b[1] = np.eye(2) + 0.2 * rng.standard_normal((2, 2))
-    b[2] = 0.3 * rng.standard_normal((2, 2))
-    return mc.ARXModel(a=a, b=b)
 
 
 def lines_signal(n: int, freqs, L: int, seed: int = 0) -> np.ndarray:

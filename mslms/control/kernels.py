@@ -240,6 +240,24 @@ def _unpack(ib, fb):
 
 
 @_inline
+def _shift_error_state(E, U, L, M, nae):
+    """Advance the input-output error state [e_j .. e_{j-nae+1}, u_j .. u_{j-nu+1}] (n,) by one sample: the
+    error slots and the input slots shift, the newest input slot takes ``U`` (M,); the caller writes the
+    newest error slot E[:L] (the measured error, or the parallel model's output)."""
+    nu = (E.shape[0] - L * nae) // M
+    base = L * nae
+    for i in range(nu - 1, 0, -1):
+        for c in range(M):
+            E[base + i * M + c] = E[base + (i - 1) * M + c]
+    if nu > 0:
+        for c in range(M):
+            E[base + c] = U[c]
+    for i in range(nae - 1, 0, -1):
+        for c in range(L):
+            E[i * L + c] = E[(i - 1) * L + c]
+
+
+@_inline
 def _dot4(sp, l, m, rbuf, q, n):
     """sum_i sp[l, m, i] rbuf[q, i] with four interleaved partial sums: four independent add chains (a
     fixed order, so every caller gets the same bits) instead of one serial chain, ~3x faster for long paths."""
@@ -374,17 +392,7 @@ def _lines_model_step(st, L, M, n, nae):
         for c in range(M):
             acc += B[l, c] * U[c]
         yh[l] = acc
-    nu = (n - L * nae) // M
-    base = L * nae
-    for i in range(nu - 1, 0, -1):
-        for c in range(M):
-            X[base + i * M + c] = X[base + (i - 1) * M + c]
-    if nu > 0:
-        for c in range(M):
-            X[base + c] = U[c]
-    for i in range(nae - 1, 0, -1):
-        for c in range(L):
-            X[i * L + c] = X[(i - 1) * L + c]
+    _shift_error_state(X, U, L, M, nae)
     for c in range(L):
         X[c] = yh[c]
 
@@ -524,7 +532,7 @@ def _adapt(cfg, ib, st, e, t):
 
 @_inline
 def _adapt_live(cfg, ib, st, e, t):
-    M, R, T, L, _, _, ff, filt, fbl, n, nae, _ = cfg
+    M, R, T, L, _, _, ff, filt, fbl, _, nae, _ = cfg
     par, eprev = st.par, st.eprev
     ms = 0.0
     for l in range(L):
@@ -595,18 +603,8 @@ def _adapt_live(cfg, ib, st, e, t):
         for l in range(L):
             s[l] = alpha * e[t, l] + eprev[l]  # eq. 37 surface
     elif fbl == FB_MPSMC and ib[I_PRED] != PRED_LINES:  # "lines": E is the parallel model, stepped in _output
-        E, U = st.E, st.U
-        nu = (n - L * nae) // M
-        base = L * nae
-        for i in range(nu - 1, 0, -1):
-            for c in range(M):
-                E[base + i * M + c] = E[base + (i - 1) * M + c]
-        if nu > 0:
-            for c in range(M):
-                E[base + c] = U[c]
-        for i in range(nae - 1, 0, -1):
-            for c in range(L):
-                E[i * L + c] = E[(i - 1) * L + c]
+        E = st.E
+        _shift_error_state(E, st.U, L, M, nae)
         for c in range(L):
             E[c] = e[t, c]
     for l in range(L):
