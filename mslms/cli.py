@@ -109,13 +109,8 @@ def _cmd_compare(args) -> int:
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
     base = Testbed(_scene(args))
-    testbeds = {name: base.with_controller(name) for name in names}  # validates every name first
-    if any(n != "off" for n in names):
-        base.identification  # noqa: B018  (identified once, on the nominal plant: one path model for all)
-    results, summaries = {}, {}
-    for name, tb in testbeds.items():
-        results[name] = tb.run(progress=not args.no_progress)
-        summaries[name] = summarize(results[name])
+    results = base.compare(names, progress=not args.no_progress)
+    summaries = {name: summarize(r) for name, r in results.items()}
     out = Path(args.out)
     write_json(out / "compare.json", {"scene": base.scene.name, "controllers": summaries})
     figures = []
@@ -243,14 +238,17 @@ def _cmd_view(args) -> int:
         raise UsageError(f"--port {args.port}: must be 0..65535")
     if args.replay is not None and not Path(args.replay).exists():
         raise UsageError(f"--replay {args.replay}: no such folder")
+    # the scene (and --controller with its controller.* overrides) is checked before the path is identified
+    scene = _scene(args, args.controller) if args.scene is not None and args.replay is None else None
     try:
         return run_view(
             args.scene,
-            controller=args.controller,
+            controller=None if scene is not None else args.controller,
             host=args.host,
             port=args.port,
             replay=args.replay,
             overrides=[parse_override(s) for s in args.set],
+            scene=scene,
         )
     except PortInUseError as exc:
         raise UsageError(str(exc)) from None

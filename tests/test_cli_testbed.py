@@ -21,7 +21,7 @@ from mslms.cli import main
 from mslms.control import CONTROLLERS
 from mslms.testbed.evaluate import summarize
 from mslms.testbed.results import SimResult
-from mslms.testbed.scene import load_scene
+from mslms.testbed.scene import SceneError, load_scene
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = str(REPO / "scenes" / "bench_strut.toml")
@@ -333,3 +333,30 @@ def test_diverging_run_exits_3_with_strict(tmp_path, capsys):
 def test_converging_run_exits_0_with_strict(tmp_path, capsys):
     rc = main(["run", BENCH, "--strict", "--out", str(tmp_path), "--no-progress", "--no-figures", *_sets()])
     assert rc == 0, capsys.readouterr().err
+
+
+def test_tuning_overrides_reach_the_compared_controller(tmp_path):
+    scene = load_scene(BENCH, [("controller.tuning.mpsm-lms.lam", 0.5)])
+    assert scene.with_controller("mpsm-lms").controller.params["lam"] == 0.5
+    with pytest.raises(SceneError, match=r"controller\.tuning\.NAME\.KEY"):
+        load_scene(BENCH, [("controller.tuning.lam", 0.5)])
+
+
+def test_saved_scene_finds_the_model_beside_its_own_scene_from_anywhere(tmp_path, monkeypatch):
+    """A scene whose model sits next to it; its run's scene.json, rerun from another folder, still finds it."""
+    own = tmp_path / "own"
+    own.mkdir()
+    (own / "m.xml").write_text((REPO / "models" / "bench_strut.xml").read_text())
+    (own / "s.toml").write_text(
+        (REPO / "scenes" / "bench_strut.toml")
+        .read_text()
+        .replace('model = "models/bench_strut.xml"', 'model = "m.xml"')
+    )
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    quick = ["--set", "sim.on_s=0.1", "--set", "sim.off_s=0.1", "--no-figures", "--no-progress"]
+    assert main(["run", str(own / "s.toml"), "--controller", "off", "--out", "a", *quick]) == 0
+    saved = json.loads((elsewhere / "a" / "scene.json").read_text())
+    assert saved["scene"]["path"] == str((own / "s.toml").resolve())
+    assert main(["run", str(elsewhere / "a" / "scene.json"), "--out", "b", *quick]) == 0

@@ -284,3 +284,11 @@ def test_auto_lambda_designs_the_lines_law():
     )
     assert pick.analysis.stable and pick.analysis.modulus_margin >= 0.5
     assert hasattr(pick.design, "Kdx")
+
+
+def test_auto_lambda_designs_with_the_input_leak_of_the_controller_that_runs():
+    model = siso_model()
+    leaky = la.auto_lambda(model, 2.0, 6, 10000.0, input_leak=0.01)
+    assert leaky.design.Ahat[-1, -1] == pytest.approx(0.99)  # U_j = 0.99 U_{j-1} + dU_j
+    plain = la.auto_lambda(model, 2.0, 6, 10000.0)
+    assert plain.design.Ahat[-1, -1] == 1.0

@@ -561,6 +561,7 @@ def auto_lambda(
     min_margin: float = MIN_MODULUS_MARGIN,
     n_freq: int = 1025,
     lines: dict | None = None,
+    input_leak: float = 0.0,
 ) -> AutoLambda:
     """The smallest ``lam`` of ``grid`` whose loop is stable with a modulus margin >= ``min_margin``.
 
@@ -584,6 +585,8 @@ def auto_lambda(
         Design the output-disturbance law instead (``predictor = "lines"``): the keyword arguments
         ``lines_hz``, ``predicted`` and ``q`` of :func:`~mslms.control.mpsmc.design_mpsmc_lines` (``fs_hz`` is
         ``fs_hz``); ``coefficients`` is then ignored.  A ``lam`` whose model-internal loop is unstable is skipped.
+    input_leak : float
+        The increment form's input leak of the controller that will run (ignored with ``lines``).
 
     Raises
     ------
@@ -596,7 +599,7 @@ def auto_lambda(
     for lam in grid:
         try:
             if lines is None:
-                d = design_mpsmc(model, alpha, horizon, float(lam))
+                d = design_mpsmc(model, alpha, horizon, float(lam), input_leak)
             else:
                 d = design_mpsmc_lines(model, alpha, horizon, float(lam), fs_hz=fs_hz, **lines)
         except ValueError:
@@ -614,5 +617,7 @@ def auto_lambda(
     where = "" if best is None else f"; the best was margin {best[2]:.3f} at lam={best[0]:g}"
     raise ValueError(
         f"no lam in {grid[0]:g} .. {grid[-1]:g} gives a stable MPSMC loop with modulus margin "
-        f">= {min_margin:g} (alpha={alpha:g}, horizon={horizon}){where}"
+        f">= {min_margin:g} (alpha={alpha:g}, horizon={horizon}"
+        + (f", input_leak={input_leak:g}" if lines is None and input_leak else "")
+        + f"){where}"
     )

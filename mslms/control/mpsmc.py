@@ -359,7 +359,7 @@ def design_mpsmc_lines(
     )
 
 
-def _line_set(lines_hz, feedforward_hz, has_feedforward: bool) -> tuple[np.ndarray, np.ndarray]:
+def line_set(lines_hz, feedforward_hz, has_feedforward: bool) -> tuple[np.ndarray, np.ndarray]:
     """(modelled lines (K,), predicted flags (K,)): lines_hz ∪ feedforward_hz, sorted, coincident ones merged;
     a line the feedforward cancels is modelled but not predicted (only when there is a feedforward)."""
     f = np.atleast_1d(np.asarray(lines_hz, float)).ravel()
@@ -466,7 +466,7 @@ class _MPSMCBase(Controller):
             )
         if self.fs_hz is None:
             raise ValueError(f"predictor='lines' for {self.name!r} needs fs_hz= (the control rate, Hz); got none")
-        lines, predicted = _line_set(self.lines_hz or (), self.feedforward_hz, self.ff_rule != K.FF_NONE)
+        lines, predicted = line_set(self.lines_hz or (), self.feedforward_hz, self.ff_rule != K.FF_NONE)
         d = design_mpsmc_lines(model, p.alpha, p.horizon, p.lam, lines, predicted, p.predictor_q, self.fs_hz)
         self.design = d
         self._n_error_lags = d.n_error_lags

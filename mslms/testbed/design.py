@@ -21,6 +21,7 @@ import numpy as np
 from ..control import CONTROLLERS, ControlPath, model_based
 from ..control import kernels as K
 from ..control import loop_analysis as la
+from ..control.mpsmc import line_set
 from ..metrics import tone_phasors
 from .scene import Scene
 from .testbed import Testbed, at_ticks
@@ -43,6 +44,7 @@ def check_mpsmc(name: str) -> None:
     if name not in have:
         raise ValueError(
             f"controller {name!r} has no MPSMC feedback to analyse; controllers with MPSMC feedback: {', '.join(have)}"
+            " (choose one with --controller)"
         )
 
 
@@ -93,24 +95,9 @@ def control_off_lines(scene: Scene) -> LineDisturbance:
     ]
     orders = np.array([o for _, o in lines])
     freqs = orders * shaft
-    n = exact_window(n_off // 2, control_hz / shaft)
-    phasor, _ = tone_phasors(rec.error[n_off - n :], freqs, control_hz, fundamental_hz=shaft)
+    # the run's own rule: the metric picks the longest exact window of whole revolutions in the same half
+    phasor, _ = tone_phasors(rec.error[half], freqs, control_hz, fundamental_hz=shaft)
     return LineDisturbance(labels=[lb for lb, _ in lines], orders=orders, freqs_hz=freqs, phasor=phasor)
-
-
-def exact_window(n: int, period_samples: float, tol: float = 1e-6) -> int:
-    """The longest window <= ``n`` samples holding an exact (to ``tol`` samples) number of periods, else ``n``.
-
-    A window a fraction of a sample off whole periods leaks every line into every other one by up to
-    π / (2 N) of its amplitude (:mod:`mslms.metrics.tones`); the weak second-order sidebands sit 1e-4 below
-    the mesh tone, so their phasors need the exact window (e.g. 2000 samples = 6 revolutions at 30 Hz and
-    10 kHz, where 7 revolutions are 2333.3 samples).
-    """
-    for m in range(int(n // period_samples), 0, -1):
-        w = m * period_samples
-        if abs(w - round(w)) < tol:
-            return round(w)
-    return n
 
 
 @dataclass(frozen=True, eq=False)
@@ -308,14 +295,23 @@ def _auto_lam_scene(scene: Scene, name: str, ident, plant_model, fs: float):
         }
     )
     coefficients, lines = None, None
-    if p.predictor == "lines":  # the line set exactly as the controller builds it
-        ctrl = Testbed(scene, ident).controller(None)
-        d = (ctrl.controllers[0] if hasattr(ctrl, "controllers") else ctrl).design
-        lines = dict(lines_hz=d.lines_hz, predicted=d.predicted, q=d.q)
+    if p.predictor == "lines":  # the line set exactly as the controller builds it (no design at the scene's lam)
+        lf = Testbed(scene, ident).line_frequencies(fs)
+        f, predicted = line_set(lf["lines_hz"], lf["feedforward_hz"], CONTROLLERS[name].ff_rule != K.FF_NONE)
+        lines = dict(lines_hz=f, predicted=predicted, q=p.predictor_q)
     elif p.predictor != "hold":
         coefficients = np.zeros((ident.path.n_err, p.predictor_order))
         coefficients[:, 0] = 1.0  # the adaptive predictor's start
-    pick = la.auto_lambda(ident.arx, p.alpha, p.horizon, fs, plant=plant_model, coefficients=coefficients, lines=lines)
+    pick = la.auto_lambda(
+        ident.arx,
+        p.alpha,
+        p.horizon,
+        fs,
+        plant=plant_model,
+        coefficients=coefficients,
+        lines=lines,
+        input_leak=p.input_leak,
+    )
     return scene.with_controller(name, lam=pick.lam), pick.tried
 
 

@@ -237,6 +237,8 @@ class Scene:
     def to_dict(self) -> dict[str, Any]:
         """The resolved scene (every default filled in), JSON-ready."""
         out: dict[str, Any] = {"scene": {"name": self.name, "description": self.description}}
+        if self.path:  # provenance: a saved scene.json resolves its model against the scene it came from
+            out["scene"]["path"] = str(Path(self.path).resolve())
         for s in SECTIONS:
             d = asdict(getattr(self, s))
             if s == "controller":
@@ -299,14 +301,27 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
             raise SceneError(
                 f"{where}: override {key!r} must be section.key with section one of {', '.join(('scene', *SECTIONS))}"
             )
+        if section == "controller" and name.startswith("tuning."):  # controller.tuning.NAME.KEY
+            _, _, rest = name.partition(".")
+            algo, _, param = rest.rpartition(".")
+            if not algo or not param:
+                raise SceneError(f"{where}: override {key!r} must be controller.tuning.NAME.KEY")
+            tuning = data.setdefault("controller", {}).setdefault("tuning", {})
+            if not isinstance(tuning, dict):
+                raise SceneError(f"{where}: controller.tuning must be a table of controller tables")
+            tuning.setdefault(algo, {})[param] = value
+            continue
         data.setdefault(section, {})[name] = value
     unknown = sorted(set(data) - {"scene", *SECTIONS})
     if unknown:
         raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {', '.join(('scene', *SECTIONS))}")
     head = data.get("scene", {})
-    bad = sorted(set(head) - {"name", "description"})
+    bad = sorted(set(head) - {"name", "description", "path"})
     if bad:
-        raise SceneError(f"{where}: unknown key scene.{bad[0]}; valid: name, description")
+        raise SceneError(f"{where}: unknown key scene.{bad[0]}; valid: name, description, path")
+    origin = head.get("path")  # the scene file a saved scene.json was run from (model paths resolve there)
+    if origin is not None and not isinstance(origin, str):
+        raise SceneError(f"{where}: scene.path = {origin!r} must be a string (the scene file's path)")
     sections = {}
     for name, cls in SECTIONS.items():
         sections[name] = _section(cls, name, data.get(name, {}), where)
@@ -314,7 +329,7 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     return Scene(
         name=str(head.get("name", Path(where).stem)),
         description=str(head.get("description", "")),
-        path=where if where != "<scene>" else "",
+        path=origin or (where if where != "<scene>" else ""),
         **sections,
     )
 

@@ -238,6 +238,7 @@ class Testbed:
         ctrl = self.controller(plant.drive_limits)
         if ctrl is not None:
             _warn_unstable_feedback(ctrl, ident)
+            self._warn_fixed_lines()
             ctrl.warm_up()  # the kernels compile (or load) now, not inside the timed loop
         bar = None
         if progress:
@@ -306,9 +307,23 @@ class Testbed:
             loop_wall_s=loop_wall_s,
         )
 
-    def compare(self, names: list[str]) -> dict[str, SimResult]:
-        """One run per controller (``off`` included if named) on one identified path."""
-        return {name: self.with_controller(name).run() for name in names}
+    def _warn_fixed_lines(self) -> None:
+        """One line on stderr when a controller predicts fixed lines in a scene whose shaft speed changes."""
+        c, x = self.scene.controller, self.scene.excitation
+        if c.params.get("predictor") == "lines" and x.speed != "constant":
+            print(
+                f"mslms: warning: {c.name} predicts the mesh lines at the nominal {x.shaft_hz:g} Hz shaft speed, "
+                f"but excitation.speed = {x.speed!r} moves them; predictor = 'ar' adapts",
+                file=sys.stderr,
+            )
+
+    def compare(self, names: list[str], progress: bool = False) -> dict[str, SimResult]:
+        """One run per controller (``off`` included if named) on one path identified first (on the nominal
+        plant) when any of them needs it; every name is checked before anything runs."""
+        testbeds = {name: self.with_controller(name) for name in names}
+        if any(n != "off" for n in names):
+            self.identification  # noqa: B018  (one path model for all)
+        return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
 
 
 def simulate(scene: Scene, progress: bool = False, identification: PathIdentification | None = None) -> SimResult:

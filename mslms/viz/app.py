@@ -265,7 +265,13 @@ def start_view(
 
 
 def run_view(
-    scene_path, controller: str | None = None, host: str = "127.0.0.1", port: int = 8080, replay=None, overrides=()
+    scene_path,
+    controller: str | None = None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    replay=None,
+    overrides=(),
+    scene=None,
 ) -> int:
     """Serve until Ctrl-C; prints the URL really bound.  Returns 0 (130 when interrupted while starting)."""
     if host not in LOCAL_HOSTS:
@@ -276,7 +282,9 @@ def run_view(
     if replay is None:
         print("identifying the control path (a few seconds) ...", flush=True)
     try:
-        handle = start_view(scene_path, controller=controller, host=host, port=port, replay=replay, overrides=overrides)
+        handle = start_view(
+            scene_path, controller=controller, host=host, port=port, replay=replay, overrides=overrides, scene=scene
+        )
     except KeyboardInterrupt:
         print("\ninterrupted while starting", file=sys.stderr)
         return 130
