@@ -360,6 +360,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if getattr(args, "out", None) is not None:  # before any work: a run is never lost to a bad --out
+            from .core.atomic import check_output_dir
+
+            check_output_dir(args.out)
         return args.func(args)
     except BrokenPipeError:  # the reader of stdout went away (`mslms list | head`): not an error of ours
         sys.stdout = open(os.devnull, "w")  # keep the interpreter's final flush quiet

@@ -360,3 +360,28 @@ def test_saved_scene_finds_the_model_beside_its_own_scene_from_anywhere(tmp_path
     saved = json.loads((elsewhere / "a" / "scene.json").read_text())
     assert saved["scene"]["path"] == str((own / "s.toml").resolve())
     assert main(["run", str(elsewhere / "a" / "scene.json"), "--out", "b", *quick]) == 0
+
+
+@pytest.mark.parametrize("cmd", ["run", "compare", "identify", "transmissibility", "design"])
+def test_bad_out_is_refused_before_any_work(tmp_path, monkeypatch, capsys, cmd):
+    import mslms.testbed.testbed as tbm
+
+    def no_work(*a, **k):
+        raise AssertionError("work started before --out was checked")
+
+    monkeypatch.setattr(tbm.Testbed, "run", no_work)
+    monkeypatch.setattr(tbm.Testbed, "identification", property(no_work))
+    a_file = tmp_path / "taken"
+    a_file.write_text("keep me")
+    for out in (a_file, a_file / "sub"):
+        assert main([cmd, str(BENCH), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "--out" in err and str(a_file) in err and "\n" not in err
+    assert a_file.read_text() == "keep me"
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_in_one_line(tmp_path, capsys):
+    assert main(["run", str(BENCH), "--set", "sim.on_s=1e9", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "sim.on_s" in err and "GiB" in err and "\n" not in err
+    assert not (tmp_path / "o").exists()

@@ -10,6 +10,7 @@ meet only in :class:`~mslms.testbed.loop.ClosedLoop`.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -229,6 +230,7 @@ class Testbed:
                 f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
                 f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)"
             )
+        _check_memory(self.scene, plant, n_off + n_on, div)
         ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
         gen = self.excitation(physics_hz)
         n = n_off + n_on
@@ -324,6 +326,28 @@ class Testbed:
         if any(n != "off" for n in names):
             self.identification  # noqa: B018  (one path model for all)
         return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
+
+
+def _physical_memory_bytes() -> int:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not POSIX: no limit known
+        return 1 << 62
+
+
+def _check_memory(scene: Scene, plant: MujocoPlant, n_ticks: int, div: int) -> None:
+    """Refuse, before anything is generated, a run whose records would not fit in memory (a run is held in
+    memory whole: the physics-rate excitation and the control-rate records)."""
+    per_tick = 8 * (4 * div + plant.n_err + 3 * plant.n_act + 2 * len(plant.monitor_names) + 16)
+    need = n_ticks * per_tick
+    have = _physical_memory_bytes()
+    if need > 0.5 * have:
+        s = scene.sim
+        raise SceneError(
+            f"{scene.path or scene.name}: sim.off_s + sim.on_s = {s.off_s + s.on_s:g} s needs about "
+            f"{need / 2**30:.3g} GiB of memory (a run is held in memory; this machine has {have / 2**30:.3g} GiB): "
+            "shorten sim.on_s"
+        )
 
 
 def simulate(scene: Scene, progress: bool = False, identification: PathIdentification | None = None) -> SimResult:
