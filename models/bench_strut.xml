@@ -25,7 +25,7 @@
 <mujoco model="bench_strut">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- timestep 5e-5 s = 20 kHz physics rate (DESIGN.md sec. 2: sound default for stiff damped tendons).
+  <!-- timestep 5e-5 s = 20 kHz physics rate (docs/models.md: a sound default for stiff damped tendons).
        implicitfast: tendon damping and actuator velocity terms integrated implicitly (stable at this dt).
        gravity 9.81 m/s^2 (standard), on: the strut carries a settled preload. -->
   <option timestep="5e-5" integrator="implicitfast" gravity="0 0 -9.81">

@@ -1,6 +1,6 @@
 <!--
   mslms reference configuration: helicopter-style main gearbox on four active piezo struts plus an
-  anti-torque membrane, on a compliant airframe deck (DESIGN.md sec. 2).
+  anti-torque membrane, on a compliant airframe deck (docs/models.md).
 
   Layout (world frame, z up, m): deck centre of mass at the origin, deck top at z = 0.05; gearbox centre
   of mass at z = 0.60 (0.6 m housing cube); strut feet on the deck at (+-0.55, +-0.55, 0.05), strut tops on
@@ -40,7 +40,7 @@
 <mujoco model="gearbox_struts">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- timestep 5e-5 s = 20 kHz physics rate (DESIGN.md sec. 2); implicitfast: tendon/joint damping and
+  <!-- timestep 5e-5 s = 20 kHz physics rate (docs/models.md); implicitfast: tendon/joint damping and
        actuator velocity terms implicit, stable for the stiff damped struts (highest mode ~0.5 kHz,
        omega dt ~ 0.16 << 2); gravity 9.81 m/s^2 (standard), on -->
   <option timestep="5e-5" integrator="implicitfast" gravity="0 0 -9.81">
@@ -54,7 +54,7 @@
     <site size="0.015" group="2"/>
     <default class="strut">
       <!-- strut axial stiffness 2.0e8 N/m: inside the 14-273 MN/m anchor range of main-gearbox struts
-           (DESIGN.md sec. 2), upper part so that the suspension modes reach the bottom of the 500-2000 Hz
+           (docs/models.md), upper part so that the suspension modes reach the bottom of the 500-2000 Hz
            mesh band (200 kg on 4 struts cannot go much higher inside the anchor range);
            damping 5000 N s/m = beta k with beta = 2.5e-5 s (stiffness-proportional):
            zeta = beta omega / 2 = 1.6 % at 200 Hz, 3.9 % at 500 Hz: a few % over the suspension modes;
@@ -160,7 +160,7 @@
          centre of mass 0.60 m above the deck origin (0.55 m above the deck top); housing 0.6 m cube. -->
     <body name="gearbox" pos="0 0 0.6">
       <freejoint name="gearbox_free"/>
-      <!-- mass 200 kg: DESIGN.md sec. 2 (order 100-300 kg, medium helicopter main gearbox);
+      <!-- mass 200 kg: a medium helicopter main gearbox is 100-300 kg (docs/models.md);
            inertia: a solid 0.6 m cube gives m a^2 / 6 = 12 kg m^2; roll/pitch raised to 14 kg m^2 for the
            heavier upper housing (planetary stage, mast bearing), yaw lowered to 11 kg m^2 (assumed) -->
       <inertial pos="0 0 0" mass="200" diaginertia="14 14 11"/>
@@ -218,7 +218,7 @@
     <motor name="mesh_force" site="mesh" gear="0.34 0.2 0.92 0 0 0.12" ctrllimited="false"/>
     <!-- u[5]: rotor thrust at the hub along the mast (N) = 4.0e4 + ctrl. biasprm 4.0e4 N: steady hover
          thrust of a ~4 t aircraft (4000 kg x 9.81 m/s^2, consistent with a 200 kg gearbox) -> settled strut
-         tension ~10 kN each, the "kN to tens of kN" of DESIGN.md sec. 2; ctrl = vibratory hub thrust
+         tension ~10 kN each, within the kN to tens of kN of main-gearbox struts (docs/models.md); ctrl = vibratory hub thrust
          (N/rev loads), limited to +-1e4 N (assumed, 25 % of steady) -->
     <general name="rotor_thrust" site="hub" gear="0 0 1 0 0 0" gainprm="1" biastype="affine" biasprm="4.0e4 0 0"
              ctrllimited="true" ctrlrange="-1e4 1e4"/>

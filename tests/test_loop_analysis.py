@@ -55,6 +55,18 @@ def phasor(x: np.ndarray, f: float, n: int) -> np.ndarray:
     return 2.0 / n * (np.exp(-2j * np.pi * f / FS * k) @ x[-n:])
 
 
+def sine_response(ctrl, path, f: float, rng, n: int = 6000, win: int = 1000):
+    """(d phasor, steady error phasor) of the closed loop under a sinusoidal disturbance at f with random
+    amplitudes and phases per sensor (compiled controller, ``run_signal``)."""
+    L = path.n_err
+    d_ph = rng.standard_normal(L) + 1j * rng.standard_normal(L)
+    d = np.real(np.exp(2j * np.pi * f / FS * np.arange(n))[:, None] * d_ph[None, :])
+    ctrl.reset()
+    res = mc.run_signal(ctrl, np.zeros(n), d, path=path)
+    assert not res.diverged
+    return d_ph, phasor(res.e, f, win)
+
+
 # ---- (c) the state space is the kernel's law -----------------------------------------------------------
 @pytest.mark.parametrize("make", [siso_model, mimo_model])
 @pytest.mark.parametrize("lam", [1.0, 10.0])
@@ -114,16 +126,9 @@ def test_sensitivity_matches_signal_level_loop(make):
     on_fir = la.analyse_loop(path, fb, FS, n_freq=65)
     on_arx = la.analyse_loop(model, fb, FS, n_freq=65)
     assert on_fir.stable and on_arx.stable
-    n, win = 6000, 1000
-    t = np.arange(n)
     rng = np.random.default_rng(2)
     for f in (37.0, 120.0, 250.0, 410.0):
-        d_ph = rng.standard_normal(L) + 1j * rng.standard_normal(L)
-        d = np.real(np.exp(2j * np.pi * f / FS * t)[:, None] * d_ph[None, :])
-        ctrl.reset()
-        res = mc.run_signal(ctrl, np.zeros(n), d, path=path)
-        assert not res.diverged
-        e_ph = phasor(res.e, f, win)
+        d_ph, e_ph = sine_response(ctrl, path, f, rng)
         for a in (on_fir, on_arx):
             pred = a.sensitivity_at([f])[0] @ d_ph
             np.testing.assert_allclose(e_ph, pred, rtol=0, atol=1e-6 * np.max(np.abs(pred)))
@@ -132,9 +137,8 @@ def test_sensitivity_matches_signal_level_loop(make):
     if L == 1:  # the grid's |S| at a grid frequency, SISO: amplitude ratio of a unit tone
         k = 8  # 125 Hz on the 65-point grid
         f = on_fir.freqs_hz[k]
-        ctrl.reset()
-        res = mc.run_signal(ctrl, np.zeros(n), np.sin(2 * np.pi * f / FS * t), path=path)
-        ratio = np.abs(phasor(res.e, f, win))[0]
+        d_ph, e_ph = sine_response(ctrl, path, f, rng)
+        ratio = np.abs(e_ph[0]) / np.abs(d_ph[0])
         assert on_fir.sensitivity_db[k, 0] == pytest.approx(20 * np.log10(ratio), abs=1e-5)
 
 
@@ -253,21 +257,13 @@ def test_lines_state_space_reproduces_compiled_drives(make, lam):
 def test_lines_sensitivity_matches_signal_level_loop(make):
     model = make()
     path = own_path(model)
-    L = model.n_err
     ctrl = lines_mpsmc(model, lam=1e-2)
     fb = la.controller_feedback(ctrl)
     a = la.analyse_loop(path, fb, FS, n_freq=65)
     assert a.stable and not a.dc_poles.size  # no integrator: no pole at z = 1
-    n, win = 6000, 1000
-    t = np.arange(n)
     rng = np.random.default_rng(2)
     for f in (60.0, 120.0, 300.0):  # off a line, on a line, off
-        d_ph = rng.standard_normal(L) + 1j * rng.standard_normal(L)
-        d = np.real(np.exp(2j * np.pi * f / FS * t)[:, None] * d_ph[None, :])
-        ctrl.reset()
-        res = mc.run_signal(ctrl, np.zeros(n), d, path=path)
-        assert not res.diverged
-        e_ph = phasor(res.e, f, win)
+        d_ph, e_ph = sine_response(ctrl, path, f, rng)
         pred = a.sensitivity_at([f])[0] @ d_ph
         np.testing.assert_allclose(e_ph, pred, rtol=0, atol=1e-6 * np.max(np.abs(d_ph)))
     # exact model: at a predicted line S is the lam-limited residual, which vanishes with lam

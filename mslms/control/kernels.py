@@ -454,8 +454,10 @@ def _output(cfg, ib, st, r, t, y_out):
     elif fbl == FB_MPSMC:
         E, Eold, U, Kz, Kd, A, B, dh = st.E, st.Eold, st.U, st.Kz, st.Kd, st.A, st.B, st.dh
         ukeep = par[P_UKEEP]
-        # eq. 27: lumped disturbance of the last step, d_{j-1} = E_j - A E_{j-1} - B U_{j-1}
-        for i in range(n):
+        # eq. 27: lumped disturbance of the last step, d_{j-1} = E_j - A E_{j-1} - B U_{j-1}.  Only the first L
+        # rows (the newest errors) can be non-zero: the other rows of the input-output error state are exact
+        # shifts, whose estimate is exactly 0.0, so they stay at the 0.0 that reset() wrote
+        for i in range(L):
             acc = E[i]
             for c in range(n):
                 acc -= A[i, c] * Eold[c]

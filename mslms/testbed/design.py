@@ -23,6 +23,7 @@ from ..control import kernels as K
 from ..control import loop_analysis as la
 from ..control.mpsmc import line_set
 from ..metrics import tone_phasors
+from .evaluate import finite_or_none, lines_under_nyquist
 from .scene import Scene
 from .testbed import Testbed, at_ticks
 
@@ -89,10 +90,9 @@ def control_off_lines(scene: Scene) -> LineDisturbance:
     rec = loop.run(n_off, excitation=tb.excitation_input(plant, block.force_n))
     half = slice(n_off - n_off // 2, n_off)
     shaft = float(np.mean(at_ticks(block.shaft_hz, div)[half]))
-    nominal = scene.excitation.shaft_hz
-    lines = [
-        (ln.label, ln.freq_hz / nominal) for ln in gen.lines() if 0 < ln.freq_hz / nominal * shaft < 0.5 * control_hz
-    ]
+    lines = lines_under_nyquist(
+        [(ln.label, ln.freq_hz) for ln in gen.lines()], scene.excitation.shaft_hz, shaft, control_hz
+    )
     orders = np.array([o for _, o in lines])
     freqs = orders * shaft
     # the run's own rule: the metric picks the longest exact window of whole revolutions in the same half
@@ -154,10 +154,10 @@ class DesignReport:
                     "freq_hz": round(float(f), 4),
                     "referenced": bool(r),
                     "control_off_amplitude": {
-                        s: _num(abs(self.lines.phasor[i, j]), 8) for j, s in enumerate(self.error_names)
+                        s: finite_or_none(abs(self.lines.phasor[i, j]), 8) for j, s in enumerate(self.error_names)
                     },
                     "predicted_change_db": {
-                        m: {s: _num(self.change_db[m][i, j]) for j, s in enumerate(self.error_names)}
+                        m: {s: finite_or_none(self.change_db[m][i, j]) for j, s in enumerate(self.error_names)}
                         for m in self.change_db
                     },
                 }
@@ -210,11 +210,6 @@ class DesignReport:
             cells = "".join(f"{_fmt(v):>13}" for v in ch[i])
             out.append(f"{lb + mark:<12}{self.lines.freqs_hz[i]:>9.1f}{cells}")
         return "\n".join(out)
-
-
-def _num(x, digits: int = 4) -> float | None:
-    x = float(x)
-    return round(x, digits) if np.isfinite(x) else None
 
 
 def _fmt(v) -> str:

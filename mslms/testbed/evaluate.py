@@ -22,15 +22,20 @@ def steady_windows(r: SimResult) -> tuple[slice, slice]:
     return slice(r.n_off - w, r.n_off), slice(r.n_samples - w, r.n_samples)
 
 
-def line_orders(r: SimResult) -> list[tuple[str, float]]:
-    """(label, shaft order) of every excitation line under the control-rate Nyquist frequency."""
-    nominal = r.scene.excitation.shaft_hz
+def lines_under_nyquist(lines, nominal_shaft_hz: float, shaft_hz: float, control_hz: float) -> list[tuple[str, float]]:
+    """(label, shaft order) of every line (label, Hz at the nominal shaft speed) that stays under the
+    control-rate Nyquist frequency at shaft speed ``shaft_hz``."""
     out = []
-    for label, f in r.lines:
-        order = f / nominal
-        if 0 < order * float(np.max(r.shaft_hz)) < 0.5 * r.control_hz:
+    for label, f in lines:
+        order = f / nominal_shaft_hz
+        if 0 < order * shaft_hz < 0.5 * control_hz:
             out.append((label, order))
     return out
+
+
+def line_orders(r: SimResult) -> list[tuple[str, float]]:
+    """(label, shaft order) of every excitation line under the control-rate Nyquist frequency."""
+    return lines_under_nyquist(r.lines, r.scene.excitation.shaft_hz, float(np.max(r.shaft_hz)), r.control_hz)
 
 
 def summarize(r: SimResult) -> dict:
@@ -50,7 +55,7 @@ def summarize(r: SimResult) -> dict:
                     "label": label,
                     "order": round(order, 6),
                     "freq_hz": round(order * f_on, 4),
-                    "attenuation_db": {s: _num(att_off_on[i, j]) for j, s in enumerate(r.error_names)},
+                    "attenuation_db": {s: finite_or_none(att_off_on[i, j]) for j, s in enumerate(r.error_names)},
                 }
             )
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
@@ -71,14 +76,14 @@ def summarize(r: SimResult) -> dict:
         if not r.diverged
         else {"time_s": round(r.divergence_index / r.control_hz, 6), "reason": r.divergence_reason},
         "tones": tones,
-        "broadband_attenuation_db": {s: _num(v) for s, v in zip(r.error_names, bb, strict=True)},
+        "broadband_attenuation_db": {s: finite_or_none(v) for s, v in zip(r.error_names, bb, strict=True)},
         "convergence_time_s": None if t_conv is None else round(float(t_conv), 4),
         "effort": None
         if eff is None
         else {
-            "rms_v": _num(eff["rms_v"]),
-            "peak_v": _num(eff["peak_v"]),
-            "saturated_fraction": _num(eff["saturated_fraction"]),
+            "rms_v": finite_or_none(eff["rms_v"]),
+            "peak_v": finite_or_none(eff["peak_v"]),
+            "saturated_fraction": finite_or_none(eff["saturated_fraction"]),
         },
         "identification_fit_db": r.identification_fit_db,
         "sim": {
@@ -91,9 +96,10 @@ def summarize(r: SimResult) -> dict:
     }
 
 
-def _num(x) -> float | None:
+def finite_or_none(x, digits: int = 4) -> float | None:
+    """``x`` rounded for JSON, or None when it is not finite (JSON has no NaN or infinity)."""
     x = float(x)
-    return round(x, 4) if np.isfinite(x) else None
+    return round(x, digits) if np.isfinite(x) else None
 
 
 def tone_table(summary: dict) -> str:

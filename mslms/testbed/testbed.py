@@ -48,6 +48,9 @@ class Testbed:
 
     def __init__(self, scene: Scene, identification: PathIdentification | None = None):
         self.scene = scene
+        r = scene.reference
+        orders = mesh_orders(scene.excitation.teeth, tuple(r.harmonics)) + tuple(r.shaft_orders)
+        self._tach = Tachometer(orders, quadrature=r.quadrature)  # stateless: built once, used every chunk
         self._ident = [identification]  # a shared cell: copies made by with_controller see one identification
 
     # ---- the parts -------------------------------------------------------------------------------------
@@ -116,9 +119,8 @@ class Testbed:
         return np.ascontiguousarray(force_n[:, None] * g[None, :])
 
     def tachometer(self) -> Tachometer:
-        r = self.scene.reference
-        orders = mesh_orders(self.scene.excitation.teeth, tuple(r.harmonics)) + tuple(r.shaft_orders)
-        return Tachometer(orders, quadrature=r.quadrature)
+        """The tachometer references of the scene (its mesh harmonics and shaft orders)."""
+        return self._tach
 
     def references(self, shaft_angle_rad: np.ndarray) -> np.ndarray:
         """Tachometer references (n_ticks, R) from a physics-rate shaft angle, at the control instants."""
@@ -127,7 +129,7 @@ class Testbed:
 
     @property
     def n_refs(self) -> int:
-        return self.tachometer().reference(np.zeros(1)).shape[1]
+        return self._tach.n_ref
 
     # ---- identification --------------------------------------------------------------------------------
     def identify_on(self, loop: ClosedLoop) -> PathIdentification:

@@ -103,15 +103,6 @@ class Viewer:
         self.settings.exaggeration = float(value)
 
     @property
-    def arrow_scale_m(self) -> float:
-        """Arrow length (m) per m/s^2 of foot acceleration RMS."""
-        return self.settings.arrow_scale_m
-
-    @arrow_scale_m.setter
-    def arrow_scale_m(self, value: float) -> None:
-        self.settings.arrow_scale_m = float(value)
-
-    @property
     def controller(self):
         """The panel's controller dropdown."""
         return self.panel.controller
@@ -124,9 +115,6 @@ class Viewer:
     @property
     def _param_handles(self) -> list:
         return self.panel.param_handles
-
-    def _fill_params(self, name: str) -> None:
-        self.panel.fill_params(name)
 
     def _on_controller(self, event) -> None:
         self.panel.on_controller(event)
@@ -157,10 +145,6 @@ class Viewer:
             dt = time.perf_counter() - t0
             self._stop.wait(max(0.0, period - dt))
 
-    def poses(self, snap, factor: float):
-        """Exaggerated body poses (xpos, xquat) and the tendon segments (centres, wxyz, lengths)."""
-        return self.nodes.poses(snap, factor)
-
     def draw(self) -> None:
         """One frame: poses/colours/arrows when the snapshot or the exaggeration changed; labels, plots and
         status at 1 / ``PANEL_PERIOD_S``."""
@@ -171,7 +155,7 @@ class Viewer:
         factor = self.exaggeration
         panels = t0 - self._last_panels > PANEL_PERIOD_S
         if snap is not self._last_snap or factor != self._last_exag:
-            self.nodes.update(snap, factor, self.arrow_scale_m, labels=panels)
+            self.nodes.update(snap, factor, self.settings.arrow_scale_m, labels=panels)
             self._last_snap, self._last_exag = snap, factor
         if panels:
             self._last_panels = t0
