@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from ..plant import MujocoPlant
+from .scene import ENGINES
 
 
 def _lowpass(filt, tmp, x, rest, a) -> None:
@@ -38,6 +39,8 @@ class LoopRecord:
     drive: np.ndarray  # (n, M) drive applied during each tick, V
     computed: np.ndarray  # (n, M) drive computed at the end of each tick (before the delay), V
     monitor: np.ndarray  # (n // record_divider, P)
+    weights: np.ndarray  # (n_w, n_weights) flattened controller weights after the ticks in weight_index
+    weight_index: np.ndarray  # (n_w,) global tick of each weight snapshot
 
 
 class ClosedLoop:
@@ -57,6 +60,10 @@ class ClosedLoop:
         First-order low-pass on the error sensors at the physics rate; 0 = off.
     seed : int
         Seeds the sensor noise.
+    engine : {"compiled", "python"}
+        ``compiled`` (the default) runs the ticks in :mod:`~mslms.testbed.loop_kernel` (``mj_step`` from
+        numba, the GIL released); ``python`` is the reference loop it is tested against bit for bit.  A
+        controller without a compiled tick (the decentralised structure) always runs in Python.
     """
 
     def __init__(
@@ -67,7 +74,11 @@ class ClosedLoop:
         noise_rms: float = 0.0,
         antialias_hz: float = 0.0,
         seed: int = 0,
+        engine: str = "compiled",
     ):
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        self.engine = engine
         self.plant = plant
         self.divider = int(divider)
         self.delay = int(delay)
@@ -107,7 +118,10 @@ class ClosedLoop:
         """Empty the delay line and the filter (the plant state is the caller's)."""
         self._pending = np.zeros((self.delay + 1, self.plant.n_act))  # computed, not yet applied drives
         self._filtered = np.zeros(self.plant.n_err)
+        self._e = np.empty(self.plant.n_err)
         self._tick = 0
+        ch = self.plant.channels
+        self._idx = tuple(_as_index(ix) for ix in (ch.actuators, ch.excitation, ch.error, ch.monitor))
 
     def run(
         self,
@@ -118,6 +132,8 @@ class ClosedLoop:
         probe=None,
         record_divider: int = 1,
         on_block=None,
+        weights_every: int = 0,
+        weights_origin: int = 0,
     ) -> LoopRecord:
         """Run ``n`` control ticks.
 
@@ -126,7 +142,7 @@ class ClosedLoop:
         n : int
         excitation : ndarray, shape (n * divider, n_channels), optional
             Excitation actuator values at each physics step (None: zero).  With one channel a shape
-            (n * divider,) array is accepted too (the cheapest: a scalar write per step).
+            (n * divider,) array is accepted too.
         reference : ndarray, shape (n, R), optional
             Reference sample at each tick (needed with a controller).
         controller : optional
@@ -134,12 +150,122 @@ class ClosedLoop:
         probe : ndarray, shape (n, M), optional
             A drive sequence to apply instead of a controller (identification).
         record_divider : int
-            Keep the monitor channels every ``record_divider`` ticks.
+            Keep the monitor channels every ``record_divider`` ticks (of the global tick count).
         on_block : callable, optional
-            Called with the number of ticks done every 1024 ticks (progress).
+            Called with the number of ticks done (progress): every 1024 ticks in Python, once per call
+            compiled.
+        weights_every, weights_origin : int
+            With a controller, snapshot its weights (flattened) after every global tick j with
+            (j - weights_origin + 1) % weights_every == 0 (0: none); in ``LoopRecord.weights``.
         """
-        p = self.plant
         self._check(n, excitation, reference, controller, probe)
+        if excitation is not None and excitation.ndim == 1:
+            excitation = excitation[:, None]
+        if reference is not None and (reference.dtype != np.float64 or not reference.flags.c_contiguous):
+            reference = np.ascontiguousarray(reference, dtype=np.float64)
+        if excitation is not None and (excitation.dtype != np.float64 or not excitation.flags.c_contiguous):
+            excitation = np.ascontiguousarray(excitation, dtype=np.float64)
+        compiled = self.engine == "compiled" and (controller is None or hasattr(controller, "tick_kernel"))
+        run = self._run_compiled if compiled else self._run_python
+        return run(n, excitation, reference, controller, probe, record_divider, on_block, weights_every, weights_origin)
+
+    def _buffers(self, n, record_divider, weights_every, weights_origin, controller):
+        """Records of one call: drives (with the pending rows first), monitor rows, weight rows, noise."""
+        p = self.plant
+        D, t0 = self.delay, self._tick
+        drives = np.empty((n + D + 1, p.n_act))
+        drives[: D + 1] = self._pending
+        first = (-t0) % record_divider  # global tick count: the decimation does not depend on how runs are split
+        n_mon = 0 if first >= n else (n - 1 - first) // record_divider + 1
+        P = np.empty((n_mon, len(p.monitor_names)))
+        n_w, size = 0, 0
+        if weights_every > 0 and controller is not None:
+            lead = (weights_origin - 1 - t0) % weights_every  # local tick of the first snapshot
+            n_w = 0 if lead >= n else (n - 1 - lead) // weights_every + 1
+            size = np.size(controller.weights)
+        W = np.empty((n_w, size))
+        noise = self._rng.standard_normal((n, p.n_err)) * self.noise_rms if self.noise_rms > 0 else None
+        return drives, first, P, W, noise
+
+    def _finish(self, n, drives, E, P, W, t0, weights_every, weights_origin) -> LoopRecord:
+        ch = self.plant.channels
+        if ch.monitor_rest.size:
+            P -= ch.monitor_rest
+        D = self.delay
+        self._pending = drives[n:].copy()
+        self._tick = t0 + n
+        w_index = np.zeros(0, dtype=np.int64)
+        if W.shape[0]:
+            lead = (weights_origin - 1 - t0) % weights_every
+            w_index = t0 + lead + weights_every * np.arange(W.shape[0], dtype=np.int64)
+        return LoopRecord(
+            error=E, drive=drives[:n], computed=drives[D + 1 :], monitor=P, weights=W, weight_index=w_index
+        )
+
+    def _run_compiled(self, n, excitation, reference, controller, probe, record_divider, on_block, w_every, w_origin):
+        from .loop_kernel import MODE_CONTROLLER, MODE_PROBE, MODE_ZERO, run_ticks
+
+        p = self.plant
+        ch = p.channels
+        t0 = self._tick
+        drives, first, P, W, noise = self._buffers(n, record_divider, w_every, w_origin, controller)
+        L, M = p.n_err, p.n_act
+        E = np.empty((n, L))
+        empty2 = _EMPTY2
+        if controller is not None:
+            _fn, ib, fb = controller.tick_kernel()
+            mode = MODE_CONTROLLER
+        else:
+            ib, fb = _EMPTY_IB, _EMPTY1
+            mode = MODE_PROBE if probe is not None else MODE_ZERO
+        if probe is not None:
+            probe = np.ascontiguousarray(probe, dtype=np.float64)
+        n_exc = len(p.excitation_names)
+        nw = run_ticks(
+            self._addresses(),
+            p.data.ctrl,
+            p.data.sensordata,
+            self._idx[0],
+            self._idx[1],
+            self._idx[2],
+            self._idx[3],
+            ch.error_rest,
+            self.divider,
+            excitation if excitation is not None else np.zeros((0, n_exc)),
+            float(self._aa),
+            self._filtered,
+            noise if noise is not None else np.zeros((0, L)),
+            mode,
+            ib,
+            fb,
+            reference if reference is not None else empty2,
+            probe if probe is not None else np.zeros((0, M)),
+            drives,
+            self.delay,
+            self._e,
+            E,
+            P,
+            t0,
+            record_divider,
+            first,
+            W,
+            w_every if W.shape[0] else 0,
+            w_origin,
+        )
+        assert nw == W.shape[0]
+        if on_block is not None:
+            on_block(n)
+        return self._finish(n, drives, E, P, W, t0, w_every, w_origin)
+
+    def _addresses(self) -> np.ndarray:
+        from .loop_kernel import mj_step_address
+
+        p = self.plant
+        return np.array([mj_step_address(), p.model._address, p.data._address], dtype=np.uint64)
+
+    def _run_python(self, n, excitation, reference, controller, probe, record_divider, on_block, w_every, w_origin):
+        """The reference loop (and the path for controllers without a compiled tick)."""
+        p = self.plant
         m, d = p.model, p.data
         step = mujoco.mj_step
         ctrl, sd = d.ctrl, d.sensordata
@@ -148,30 +274,22 @@ class ClosedLoop:
         rest = ch.error_rest
         div, D = self.divider, self.delay
         L, M = p.n_err, p.n_act
+        t0 = self._tick
+        drives, first, P, W, noise = self._buffers(n, record_divider, w_every, w_origin, controller)
         E = np.empty((n, L))
-        # drives: rows 0..D hold the ones computed before this call; tick k applies row k and computes
-        # row k + D + 1, so the applied record is drives[:n] and the computed one drives[D + 1:]
-        drives = np.empty((n + D + 1, M))
-        drives[: D + 1] = self._pending
-        t0 = self._tick  # global tick count: the monitor decimation does not depend on how runs are split
-        first = (-t0) % record_divider
-        P = np.empty((0 if first >= n else (n - 1 - first) // record_divider + 1, len(p.monitor_names)))
-        noise = self._rng.standard_normal((n, L)) * self.noise_rms if self.noise_rms > 0 else None
         aa, filt = self._aa, self._filtered
         tmp = np.empty(L)
-        if excitation is not None and excitation.ndim == 2 and excitation.shape[1] == 1:
+        if excitation is not None and excitation.shape[1] == 1:
             excitation = excitation[:, 0]
-        if excitation is not None and excitation.ndim == 1:
-            exc = exc.start  # one channel: a scalar write per physics step
+            exc = exc.start if isinstance(exc, slice) else int(exc[0])  # one channel: a scalar write per step
         zeros = np.zeros(M)
         e = np.empty(L)  # reused: the controller uses the sample at once, E keeps the copy
         kernel = getattr(controller, "tick_kernel", None)
         if kernel is not None:  # the compiled tick straight away: this loop's arrays are float64 of the right shape
             fn, ib, fb = kernel()
-            if reference.dtype != np.float64 or not reference.flags.c_contiguous:
-                reference = np.ascontiguousarray(reference, dtype=np.float64)
         subtract = np.subtract
         j = 0
+        nw = 0
         for k in range(n):
             ctrl[act] = drives[k]
             if excitation is not None:
@@ -204,12 +322,23 @@ class ClosedLoop:
                 drives[k + D + 1] = zeros
             if (t0 + k) % record_divider == 0:
                 P[(k - first) // record_divider] = sd[mon]
+            if nw < W.shape[0] and (t0 + k - w_origin + 1) % w_every == 0:
+                W[nw] = np.ravel(controller.weights)
+                nw += 1
             if on_block is not None and k % 1024 == 1023:
                 on_block(1024)
-        if ch.monitor_rest.size:
-            P -= ch.monitor_rest
-        self._pending = drives[n:].copy()
-        self._tick = t0 + n
         if on_block is not None:
             on_block(n % 1024)
-        return LoopRecord(error=E, drive=drives[:n], computed=drives[D + 1 :], monitor=P)
+        return self._finish(n, drives, E, P, W, t0, w_every, w_origin)
+
+
+def _as_index(ix) -> np.ndarray:
+    """A slice or index array of a plant channel as int64 indices (what the compiled loop takes)."""
+    if isinstance(ix, slice):
+        return np.arange(ix.start, ix.stop, ix.step or 1, dtype=np.int64)
+    return np.asarray(ix, dtype=np.int64)
+
+
+_EMPTY1 = np.zeros(0)
+_EMPTY2 = np.zeros((0, 1))
+_EMPTY_IB = np.zeros(0, dtype=np.int64)

@@ -21,6 +21,8 @@ import numpy as np
 
 from .resources import find_model, find_scene, shipped_scenes
 
+ENGINES = ("compiled", "python")  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
+
 
 class SceneError(ValueError):
     """An invalid scene file or override; the message names the file, key, value and what is valid."""
@@ -36,8 +38,11 @@ class SimSection:
     on_s: float = 1.5  # control on
     seed: int = 0
     record_divider: int = 1  # monitor channels kept every record_divider control samples (errors/drives: all)
+    engine: str = "compiled"  # "compiled": the ticks in numba with mj_step; "python": the reference loop
 
     def check(self, err):
+        if self.engine not in ENGINES:
+            err("engine", self.engine, " or ".join(repr(e) for e in ENGINES))
         if self.control_divider < 1:
             err("control_divider", self.control_divider, "an integer >= 1")
         if self.record_divider < 1:

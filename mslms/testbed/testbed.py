@@ -26,6 +26,7 @@ from .results import SimResult
 from .scene import Scene, SceneError
 
 _WEIGHT_RECORDS_PER_S = 200  # weight snapshots per simulated second (weights are small but many)
+_CHUNK_TICKS = 4096  # ticks per loop call: bounds the generated inputs, keeps Ctrl-C and the progress bar live
 
 
 def at_ticks(x: np.ndarray, divider: int) -> np.ndarray:
@@ -81,6 +82,7 @@ class Testbed:
             noise_rms=s.sensing.noise_rms,
             antialias_hz=s.sensing.antialias_hz,
             seed=s.sim.seed,
+            engine=s.sim.engine,
         )
 
     def excitation(self, physics_hz: float, seed: int | None = None) -> GearMeshGenerator:
@@ -218,7 +220,11 @@ class Testbed:
 
     # ---- runs ------------------------------------------------------------------------------------------
     def run(self, progress: bool = False) -> SimResult:
-        """Settle, identify (nominal plant), control-off baseline, control on; the scene's controller."""
+        """Settle, identify (nominal plant), control-off baseline, control on; the scene's controller.
+
+        The excitation, references and sensor noise are generated chunk by chunk (``_CHUNK_TICKS``): what a
+        run holds in memory is its control-rate records, not the physics-rate inputs.
+        """
         t_wall = time.perf_counter()
         s = self.scene.sim
         plant = self.plant()
@@ -232,14 +238,13 @@ class Testbed:
                 f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
                 f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)"
             )
-        _check_memory(self.scene, plant, n_off + n_on, div)
+        _check_memory(self.scene, plant, n_off + n_on)
         ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
         gen = self.excitation(physics_hz)
         n = n_off + n_on
-        block = gen.next(n * div)
-        excitation = self.excitation_input(plant, block.force_n)
-        reference = self.references(block.shaft_angle_rad)
         ctrl = self.controller(plant.drive_limits)
+        every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
+        rec = _Records(n, plant, self.n_refs, s.record_divider, ctrl, n_on, every)
         if ctrl is not None:
             _warn_unstable_feedback(ctrl, ident)
             self._warn_fixed_lines()
@@ -252,34 +257,25 @@ class Testbed:
         prog = _Progress(bar)
         loop.reset()
         t_loop = time.perf_counter()
-        off = loop.run(n_off, excitation=excitation[: n_off * div], record_divider=s.record_divider, on_block=prog)
-        if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
-            ctrl.arm_watchdog(max(float(np.mean(off.error[n_off // 2 :] ** 2)), 1e-300))
-        segments: list[LoopRecord] = []
-        weights, w_index = [], []
-        every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
-        done = 0
-        while done < n_on:
-            m = min(every, n_on - done)
-            a = (n_off + done) * div
-            seg = loop.run(
-                m,
-                excitation=excitation[a : a + m * div],
-                reference=reference[n_off + done : n_off + done + m],
-                controller=ctrl,
-                record_divider=s.record_divider,
-                on_block=prog,
-            )
-            segments.append(seg)
-            if ctrl is not None:
-                weights.append(ctrl.weights)
-                w_index.append(n_off + done + m - 1)
-            done += m
+        try:
+            for k0, m in _chunks(0, n_off):
+                self._chunk(loop, gen, rec, k0, m, None, s.record_divider, prog, 0, 0)
+            if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
+                ctrl.arm_watchdog(max(float(np.mean(rec.error[n_off // 2 : n_off] ** 2)), 1e-300))
+            for k0, m in _chunks(n_off, n):
+                self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
+        finally:
+            if bar is not None:
+                bar.close()
+        if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
+            rec.add_weights(np.ravel(ctrl.weights)[None, :], np.array([n - 1], dtype=np.int64))
         loop_wall_s = time.perf_counter() - t_loop
-        if bar is not None:
-            bar.close()
-        cat = lambda name: np.concatenate([getattr(off, name)] + [getattr(g, name) for g in segments])  # noqa: E731
         divergence = None if ctrl is None else ctrl.divergence
+        weights = (
+            rec.weights.reshape((rec.weights.shape[0], *ctrl.weights.shape))
+            if ctrl is not None
+            else np.zeros((0, 0, 0, 0))
+        )
         return SimResult(
             scene=self.scene,
             controller=self.scene.controller.name,
@@ -287,15 +283,15 @@ class Testbed:
             physics_hz=physics_hz,
             control_hz=control_hz,
             n_off=n_off,
-            error=cat("error"),
-            drive=cat("drive"),
-            monitor=cat("monitor"),
+            error=rec.error,
+            drive=rec.drive,
+            monitor=rec.monitor,
             record_divider=s.record_divider,
-            reference=reference,
-            excitation_n=at_ticks(block.force_n, div).copy(),
-            shaft_hz=at_ticks(block.shaft_hz, div).copy(),
-            weights=np.array(weights) if weights else np.zeros((0, 0, 0, 0)),
-            weight_index=np.array(w_index, dtype=np.int64),
+            reference=rec.reference,
+            excitation_n=rec.excitation_n,
+            shaft_hz=rec.shaft_hz,
+            weights=weights,
+            weight_index=rec.weight_index,
             divergence_index=None if divergence is None else n_off + divergence.index,
             divergence_reason=None if divergence is None else divergence.reason,
             error_names=list(plant.error_names),
@@ -310,6 +306,25 @@ class Testbed:
             wall_s=time.perf_counter() - t_wall,
             loop_wall_s=loop_wall_s,
         )
+
+    def _chunk(self, loop, gen, rec, k0, m, ctrl, record_divider, prog, every, origin) -> None:
+        """Ticks k0 .. k0 + m: generate their excitation and references, run them, record."""
+        div = self.scene.sim.control_divider
+        block = gen.next(m * div)
+        reference = self.references(block.shaft_angle_rad) if ctrl is not None else None
+        seg = loop.run(
+            m,
+            excitation=self.excitation_input(loop.plant, block.force_n),
+            reference=reference,
+            controller=ctrl,
+            record_divider=record_divider,
+            on_block=prog,
+            weights_every=every,
+            weights_origin=origin,
+        )
+        if reference is None:
+            reference = self.references(block.shaft_angle_rad)
+        rec.add(k0, seg, reference, at_ticks(block.force_n, div), at_ticks(block.shaft_hz, div))
 
     def _warn_fixed_lines(self) -> None:
         """One line on stderr when a controller predicts fixed lines in a scene whose shaft speed changes."""
@@ -337,17 +352,15 @@ def _physical_memory_bytes() -> int:
         return 1 << 62
 
 
-def _check_memory(scene: Scene, plant: MujocoPlant, n_ticks: int, div: int) -> None:
-    """Refuse, before anything is generated, a run whose records would not fit in memory (a run is held in
-    memory whole: the physics-rate excitation and the control-rate records)."""
-    per_tick = 8 * (4 * div + plant.n_err + 3 * plant.n_act + 2 * len(plant.monitor_names) + 16)
-    need = n_ticks * per_tick
+def _check_memory(scene: Scene, plant: MujocoPlant, n_ticks: int) -> None:
+    """Refuse, before anything is generated, a run whose control-rate records would not fit in memory."""
+    need = n_ticks * _Records.bytes_per_tick(plant, scene.sim.record_divider)
     have = _physical_memory_bytes()
     if need > 0.5 * have:
         s = scene.sim
         raise SceneError(
             f"{scene.path or scene.name}: sim.off_s + sim.on_s = {s.off_s + s.on_s:g} s needs about "
-            f"{need / 2**30:.3g} GiB of memory (a run is held in memory; this machine has {have / 2**30:.3g} GiB): "
+            f"{need / 2**30:.3g} GiB of memory for its records (this machine has {have / 2**30:.3g} GiB): "
             "shorten sim.on_s"
         )
 
@@ -379,3 +392,49 @@ class _Progress:
     def __call__(self, n):
         if self.bar is not None:
             self.bar.update(n)
+
+
+def _chunks(start: int, stop: int):
+    """(first tick, ticks) of the loop calls covering ticks start .. stop."""
+    for k0 in range(start, stop, _CHUNK_TICKS):
+        yield k0, min(_CHUNK_TICKS, stop - k0)
+
+
+class _Records:
+    """The control-rate records of one run, allocated once at their final size and filled chunk by chunk."""
+
+    def __init__(self, n: int, plant: MujocoPlant, n_refs: int, record_divider: int, ctrl, n_on: int, every: int):
+        self.error = np.empty((n, plant.n_err))
+        self.drive = np.empty((n, plant.n_act))
+        self.monitor = np.empty((-(-n // record_divider), len(plant.monitor_names)))
+        self.reference = np.empty((n, n_refs))
+        self.excitation_n = np.empty(n)
+        self.shaft_hz = np.empty(n)
+        n_w = -(-n_on // every) if ctrl is not None else 0
+        self.weights = np.empty((n_w, np.size(ctrl.weights) if ctrl is not None else 0))
+        self.weight_index = np.empty(n_w, dtype=np.int64)
+        self._rd = record_divider
+        self._nw = 0
+
+    @staticmethod
+    def bytes_per_tick(plant: MujocoPlant, record_divider: int) -> float:
+        return 8.0 * (plant.n_err + plant.n_act + len(plant.monitor_names) / record_divider + 16 + 2)
+
+    def add(self, k0: int, seg: LoopRecord, reference, excitation_n, shaft_hz) -> None:
+        m = seg.error.shape[0]
+        self.error[k0 : k0 + m] = seg.error
+        self.drive[k0 : k0 + m] = seg.drive
+        j0 = -(-k0 // self._rd)
+        self.monitor[j0 : j0 + seg.monitor.shape[0]] = seg.monitor
+        self.reference[k0 : k0 + m] = reference
+        self.excitation_n[k0 : k0 + m] = excitation_n
+        self.shaft_hz[k0 : k0 + m] = shaft_hz
+        self.add_weights(seg.weights, seg.weight_index)
+
+    def add_weights(self, w: np.ndarray, index: np.ndarray) -> None:
+        k = w.shape[0]
+        if k == 0:
+            return
+        self.weights[self._nw : self._nw + k] = w
+        self.weight_index[self._nw : self._nw + k] = index
+        self._nw += k

@@ -1,0 +1,180 @@
+"""The closed loop's ticks in compiled code: ``mj_step`` called from numba, the GIL released.
+
+:func:`run_ticks` does, tick by tick, what :meth:`ClosedLoop.run <mslms.testbed.loop.ClosedLoop.run>` does in
+Python (the reference it is tested against, bit for bit): apply the delayed drive, write each physics
+step's excitation sample, step the physics, low-pass and sample the error sensors, add the sensor noise,
+call the controller's fused tick kernel (:func:`mslms.control.kernels.update`), keep the monitor channels
+and weight snapshots.  The physics is libmujoco's own ``mj_step``, called through its C address with the
+``mjModel*`` / ``mjData*`` of the Python objects (``MjModel._address``), on the ``d.ctrl`` / ``d.sensordata``
+arrays, which are views of the same ``mjData``: nothing is copied between MuJoCo and the loop.
+
+The function address is an argument, not a compiled-in constant, so the kernel caches across processes.
+A MuJoCo *error* (not a warning) inside the loop would end the process: MuJoCo raises those only on
+programming errors (e.g. its arena exhausted), never on an unstable simulation, which it resets and warns.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from pathlib import Path
+
+import mujoco
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from ..control import kernels as K
+
+MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
+
+
+@functools.cache
+def mj_step_address() -> int:
+    """The C address of ``mj_step`` in the libmujoco the ``mujoco`` package loaded."""
+    here = Path(mujoco.__file__).parent
+    libs = sorted(here.glob("libmujoco*.so*")) + sorted(here.glob("libmujoco*.dylib")) + sorted(here.glob("mujoco.dll"))
+    if not libs:
+        raise RuntimeError(f"no libmujoco shared library beside {mujoco.__file__}: the compiled loop cannot run")
+    lib = ctypes.CDLL(str(libs[0]))
+    return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+
+
+@intrinsic
+def _call_mj_step(typingctx, fn, m, d):
+    """``((void (*)(const mjModel*, mjData*)) fn)(m, d)`` with the three addresses as uint64."""
+    sig = types.void(types.uint64, types.uint64, types.uint64)
+
+    def codegen(context, builder, signature, args):
+        f, ma, da = args
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+        builder.call(builder.inttoptr(f, fnty.as_pointer()), [builder.inttoptr(ma, vp), builder.inttoptr(da, vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def run_ticks(
+    addr,
+    ctrl,
+    sd,
+    act,
+    exc,
+    err,
+    mon,
+    rest,
+    div,
+    excitation,
+    aa,
+    filt,
+    noise,
+    mode,
+    ib,
+    fb,
+    reference,
+    probe,
+    drives,
+    delay,
+    e,
+    E,
+    P,
+    t0,
+    record_divider,
+    first,
+    W,
+    w_every,
+    w_origin,
+):
+    """Run ``E.shape[0]`` control ticks.
+
+    Parameters
+    ----------
+    addr : ndarray of uint64, shape (3,)
+        ``mj_step``, ``mjModel*``, ``mjData*``.
+    ctrl, sd : ndarray
+        ``d.ctrl`` (nu,) and ``d.sensordata`` (nsensordata,), views of the ``mjData``.
+    act, exc, err, mon : ndarray of int64
+        Indices of the M drives, C excitation channels, L error and P monitor values.
+    rest : ndarray, shape (L,)
+        Error-sensor readings at rest (subtracted).
+    div : int
+        Physics steps per tick.
+    excitation : ndarray, shape (n * div, C) or (0, C)
+        Excitation at each physics step (no rows: none written).
+    aa : float
+        Anti-alias low-pass coefficient per physics step (0: off); ``filt`` (L,) its state, updated.
+    noise : ndarray, shape (n, L) or (0, L)
+        Sensor noise added to each sample (no rows: none).
+    mode : int
+        ``MODE_ZERO``, ``MODE_CONTROLLER`` (``ib``, ``fb``: the controller's kernel arrays, ``reference``
+        (n, R)) or ``MODE_PROBE`` (``probe`` (n, M)).
+    drives : ndarray, shape (n + delay + 1, M)
+        Rows 0..delay hold the pending drives; tick k applies row k and writes row k + delay + 1.
+    e : ndarray, shape (L,)
+        Scratch for the sample.
+    E : ndarray, shape (n, L)
+        Sampled error, written.
+    P : ndarray, shape (n_mon, P)
+        Monitor values at global ticks ``t0 + k`` that are multiples of ``record_divider`` (the first at
+        local tick ``first``), written (the rest readings are subtracted by the caller).
+    W : ndarray, shape (n_w, n_weights)
+        Weight snapshots after each tick whose global index j satisfies (j - w_origin + 1) % w_every == 0
+        (``w_every`` 0: none).
+
+    Returns
+    -------
+    int
+        Weight snapshots written.
+    """
+    n = E.shape[0]
+    L = err.shape[0]
+    M = act.shape[0]
+    C = exc.shape[0]
+    has_exc = excitation.shape[0] > 0
+    has_noise = noise.shape[0] > 0
+    j = 0
+    nw = 0
+    for k in range(n):
+        for m in range(M):
+            ctrl[act[m]] = drives[k, m]
+        for _ in range(div):
+            if has_exc:
+                for c in range(C):
+                    ctrl[exc[c]] = excitation[j, c]
+                j += 1
+            _call_mj_step(addr[0], addr[1], addr[2])
+            if aa != 0.0:
+                for l in range(L):
+                    filt[l] += ((sd[err[l]] - rest[l]) - filt[l]) * aa
+        if aa != 0.0:
+            for l in range(L):
+                e[l] = filt[l]
+        else:
+            for l in range(L):
+                e[l] = sd[err[l]] - rest[l]
+        if has_noise:
+            for l in range(L):
+                e[l] += noise[k, l]
+        for l in range(L):
+            E[k, l] = e[l]
+        out = drives[k + delay + 1]
+        if mode == MODE_CONTROLLER:
+            K.update(ib, fb, e, reference[k], out)
+        elif mode == MODE_PROBE:
+            for m in range(M):
+                out[m] = probe[k, m]
+        else:
+            for m in range(M):
+                out[m] = 0.0
+        if (t0 + k) % record_divider == 0:
+            row = (k - first) // record_divider
+            for i in range(mon.shape[0]):
+                P[row, i] = sd[mon[i]]
+        if w_every > 0 and (t0 + k - w_origin + 1) % w_every == 0:
+            wflat = K._sec(ib, fb, K.S_W)
+            for i in range(wflat.shape[0]):
+                W[nw, i] = wflat[i]
+            nw += 1
+    return nw
