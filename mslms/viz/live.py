@@ -35,6 +35,8 @@ from ..testbed.scene import Scene, SceneError
 SPECTRUM_N = 2048  # control samples per spectrum / tone estimate (0.2 s at 10 kHz)
 RMS_WINDOW_S = 0.05  # sliding RMS window of strut loads and foot accelerations
 TRACE_S = 0.05  # error trace shown
+PUBLISH_PERIOD_S = 1.0 / 60.0  # the sim thread publishes poses at most this often (the view draws at 30 fps)
+SPECTRUM_PERIOD_S = 0.2  # spectra and tone attenuation recomputed at most this often (the panel's rate)
 
 
 @dataclass(frozen=True)
@@ -208,6 +210,9 @@ class LiveSim:
         self._chunks = 0
         self._rtf = 0.0
         self._capacity = 0.0
+        self._published = 0.0
+        self._spectra = None  # (freq, now dB, off dB, lines, attenuation) last computed, at _spectra_at
+        self._spectra_at = 0.0
         self._queue: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
         self._snap: Snapshot | None = None
@@ -254,16 +259,22 @@ class LiveSim:
             self._thread.join(timeout)
             self._thread = None
 
-    def step(self) -> Snapshot:
-        """Apply the queued commands, run one chunk (unless paused) and publish (for tests and the thread)."""
-        self._apply_commands()
+    def step(self, publish: bool = True) -> Snapshot | None:
+        """Apply the queued commands, run one chunk (unless paused) and publish (for tests and the thread).
+
+        ``publish=False`` publishes only when a command was applied, the run is paused or
+        ``PUBLISH_PERIOD_S`` has passed since the last snapshot: the thread runs 10 ms chunks, which a
+        30 fps view does not need one snapshot each of.
+        """
+        commanded = self._apply_commands()
         if not self.paused:
             t0 = time.perf_counter()
             self._chunk()
             dt = time.perf_counter() - t0
             cap = self.chunk_ticks / self.control_hz / max(dt, 1e-9)
             self._capacity = cap if self._capacity == 0 else 0.9 * self._capacity + 0.1 * cap
-        self._publish()
+        if publish or commanded or self.paused or time.perf_counter() - self._published >= PUBLISH_PERIOD_S:
+            self._publish(spectra=publish or commanded)
         return self.snapshot()
 
     # ---- thread --------------------------------------------------------------------------------------
@@ -273,7 +284,7 @@ class LiveSim:
         while not self._stop.is_set():
             was_paused = self.paused
             try:
-                self.step()
+                self.step(publish=False)
             except Exception as exc:  # never let the thread die: report, control off, carry on
                 self.ctrl, self.enabled = None, False
                 self.message = f"simulation error, control off: {exc!r}"
@@ -299,12 +310,15 @@ class LiveSim:
                 rtf_wall, rtf_ticks = now, self._ticks
 
     # ---- commands ------------------------------------------------------------------------------------
-    def _apply_commands(self) -> None:
+    def _apply_commands(self) -> bool:
+        """Apply every queued command; True when there was one."""
+        applied = False
         while True:
             try:
                 name, value = self._queue.get_nowait()
             except queue.Empty:
-                return
+                return applied
+            applied = True
             try:
                 self._apply(name, value)
             except (ValueError, TypeError, SceneError) as exc:
@@ -417,7 +431,11 @@ class LiveSim:
 
         return [t.site_ids for t in tendon_specs(self.model)]
 
-    def _publish(self) -> None:
+    def _publish(self, spectra: bool = True) -> None:
+        """A new snapshot; the spectra and attenuation recomputed when ``spectra`` or ``SPECTRUM_PERIOD_S``
+        has passed since they were (else the last ones are reused)."""
+        now = time.perf_counter()
+        self._published = now
         d = self.plant.data
         fs = self.control_hz
         nrms = max(1, round(RMS_WINDOW_S * fs))
@@ -444,15 +462,19 @@ class LiveSim:
         if len(lines) > 12:  # keep the mesh harmonics, then the strongest sidebands
             strength = {ln.freq_hz: (ln.kind != "harmonic", -np.nan_to_num(ln.amplitude_n)) for ln in self.gen.lines()}
             lines = sorted(sorted(lines, key=lambda lf: strength[lf[1]])[:12], key=lambda lf: lf[1])
-        if self._err.filled >= SPECTRUM_N:
-            x, xo = self._err.last(SPECTRUM_N), self._err_off.last(SPECTRUM_N)
-            f, now_db = spectrum_db(x, fs)
-            off_db = spectrum_db(xo, fs)[1] if self.shadow is not None else np.full_like(now_db, np.nan)
-            atten = self._attenuation(x, xo, lines, fs)
-        else:
-            f = np.fft.rfftfreq(SPECTRUM_N, 1.0 / fs)
-            now_db = off_db = np.full(f.shape, np.nan)
-            atten = np.full(len(lines), np.nan)
+        if spectra or self._spectra is None or now - self._spectra_at >= SPECTRUM_PERIOD_S or self._spectra[3] != lines:
+            self._spectra_at = now
+            if self._err.filled >= SPECTRUM_N:
+                x, xo = self._err.last(SPECTRUM_N), self._err_off.last(SPECTRUM_N)
+                f, now_db = spectrum_db(x, fs)
+                off_db = spectrum_db(xo, fs)[1] if self.shadow is not None else np.full_like(now_db, np.nan)
+                atten = self._attenuation(x, xo, lines, fs)
+            else:
+                f = np.fft.rfftfreq(SPECTRUM_N, 1.0 / fs)
+                now_db = off_db = np.full(f.shape, np.nan)
+                atten = np.full(len(lines), np.nan)
+            self._spectra = (f, now_db, off_db, lines, atten)
+        f, now_db, off_db, _, atten = self._spectra
         div = None if self.ctrl is None else self.ctrl.divergence
         snap = Snapshot(
             t_s=self._ticks / fs,

@@ -76,6 +76,7 @@ class SceneNodes:
         self.source = source
         self.model = source.model
         self.colour_max = 1.0
+        self._sent: dict = {}  # node -> the pose last sent (viser keeps it for clients that connect later)
         self._add_stage()
         self._add_bodies()
         self._add_tendons()
@@ -240,14 +241,19 @@ class SceneNodes:
                 self.model, self.foot_sites, snap.foot_rms, arrow_scale_m, xpos, xquat, min_length_m=ARROW_MIN_LENGTH_M
             ).astype(np.float32)
         # everything computed first: the atomic block only assigns, so clients never see half a frame for long
+        # (each assignment is a message to every client: a node that did not move is not sent again)
+        sent = self._sent
         with self.server.atomic():
             for b, h in self.body_handles.items():
-                h.position, h.wxyz = xpos[b], xquat[b]
+                if _changed(sent, ("b", b), xpos[b], xquat[b]):
+                    h.position, h.wxyz = xpos[b], xquat[b]
             k = 0
             for t in self.tendons:
                 i = self.strut_index.get(t.id)
                 for h in self.tendon_handles[t.name]:
-                    h.position, h.wxyz, h.scale = cen[k], wxyz[k], (t.radius, t.radius, float(length[k]))
+                    scale = (t.radius, t.radius, float(length[k]))
+                    if _changed(sent, ("t", k), cen[k], wxyz[k], scale):
+                        h.position, h.wxyz, h.scale = cen[k], wxyz[k], scale
                     if i is not None and i < len(colours):
                         col = tuple(int(x) for x in colours[i])
                         if col != tuple(h.color):  # each assignment is a message to every client
@@ -260,3 +266,12 @@ class SceneNodes:
                     k += 1
             if arrows is not None:
                 self.arrows.points = arrows
+
+
+def _changed(sent: dict, key, *values) -> bool:
+    """True (and remembered) when ``values`` differ from what was last sent for ``key``."""
+    now = tuple(np.asarray(v, float).tobytes() for v in values)
+    if sent.get(key) == now:
+        return False
+    sent[key] = now
+    return True
