@@ -1,110 +1,131 @@
-"""Closed-loop speed and memory of the MuJoCo testbed, against a bare ``mj_step`` loop in the same run.
+"""Closed-loop speed and memory of the MuJoCo testbed, against the bare ``mj_step(m, d, nstep)`` loop in the same run.
 
-Prints per physics step: a bare Python ``mj_step`` loop on the gearbox model (the baseline), the loop with
-excitation and sampling but no controller, and the closed loop with 4-channel FxLMS and MPSM-LMS (filtered
-references, identified path); then the peak RSS of a long ``simulate`` run in a fresh process.
+Per physics step, on the gearbox model: the baseline (``mujoco.mj_step(m, d, nstep=n)``: MuJoCo's own loop,
+no Python per step), the loop with excitation and sampling but no controller, and the closed loop with every
+registered controller (4x4, identified path), each in the compiled loop and (for the loop without a
+controller and FxLMS) in the Python reference loop.  Repetitions are interleaved (every row once, then
+again): min and spread (max - min over min) per row.  Then the peak RSS of ``mslms run`` of the bench scene
+at two on-window lengths, each in its own process.
 
-Run by hand:  python scripts/bench_sim.py [--seconds 1.0] [--long-s 60]
+Run by hand:  python scripts/bench_sim.py [--seconds 1.0] [--reps 5] [--memory 30,300]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import mujoco
 
+from mslms.control import controller_names
+from mslms.testbed.loop import ClosedLoop
 from mslms.testbed.scene import load_scene
 from mslms.testbed.testbed import Testbed
 
-SCENE = "scenes/gearbox_mesh.toml"
+REPO = Path(__file__).resolve().parents[1]
+SCENE = REPO / "scenes" / "gearbox_mesh.toml"
+BENCH = REPO / "scenes" / "bench_strut.toml"
 
 
-def _long_run(seconds: float) -> dict:
-    """Child process: one simulate() of ``seconds`` on-window with MPSM-LMS; report peak RSS and timing."""
-    import resource
-
-    from mslms.testbed.testbed import simulate
-
-    scene = load_scene(SCENE, [("sim.on_s", seconds), ("sim.off_s", 0.5)]).with_controller("mpsm-lms")
-    t = time.perf_counter()
-    r = simulate(scene)
-    return {
-        "sim_s": r.duration_s,
-        "wall_s": time.perf_counter() - t,
-        "loop_wall_s": r.loop_wall_s,
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        "diverged": r.diverged,
-    }
+def _peak_rss_mib(on_s: float) -> tuple[float, float]:
+    """(peak RSS MiB, wall s) of `mslms run BENCH --set sim.on_s=ON_S` in a child process."""
+    exe = Path(sys.executable).with_name("mslms")
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [str(exe), "run", str(BENCH), "--set", f"sim.on_s={on_s:g}", "--out", out, "--no-progress"]
+        t = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed: {proc.stderr.read().decode().strip()}")
+    return usage.ru_maxrss / 1024.0, wall
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per loop measurement")
-    ap.add_argument("--long-s", type=float, default=60.0, help="on-window length of the memory run, s")
-    ap.add_argument("--child", type=float, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per measurement")
+    ap.add_argument("--reps", type=int, default=5, help="interleaved repetitions of every row")
+    ap.add_argument("--memory", default="30,300", help="on-window lengths (s) of the memory runs; '' skips them")
     args = ap.parse_args()
-    if args.child is not None:
-        print(json.dumps(_long_run(args.child)))
-        return
 
     scene = load_scene(SCENE)
     tb = Testbed(scene)
     plant = tb.plant()
     physics_hz = 1.0 / plant.dt
     div = scene.sim.control_divider
-    n_steps = round(args.seconds * physics_hz)
-    n_ticks = n_steps // div
+    n_ticks = round(args.seconds * physics_hz) // div
+    n_steps = n_ticks * div
     state = plant.get_state()
     m, d = plant.model, plant.data
-
-    rows = []
-    t = time.perf_counter()
-    for _ in range(n_steps):
-        mujoco.mj_step(m, d)
-    bare = (time.perf_counter() - t) / n_steps
-    rows.append(("bare mj_step loop (baseline)", bare))
-
-    loop = tb.loop(plant)
-    ident = tb.identify_on(loop)
-    gen = tb.excitation(physics_hz, 0)
-    block = gen.next(n_ticks * div)
+    loops = {e: ClosedLoop(plant, div, delay=scene.sensing.delay_samples, engine=e) for e in ("compiled", "python")}
+    ident = tb.identify_on(loops["python"])
+    block = tb.excitation(physics_hz, 0).next(n_ticks * div)
     exc = tb.excitation_input(plant, block.force_n)
     ref = tb.references(block.shaft_angle_rad)
 
-    def timed(controller):
+    def bare():
         plant.set_state(state)
-        loop.reset()
-        t0 = time.perf_counter()
-        loop.run(n_ticks, excitation=exc, reference=ref, controller=controller)
-        dt = (time.perf_counter() - t0) / (n_ticks * div)
-        if controller is not None and controller.divergence is not None:
-            raise SystemExit(f"{controller.name} diverged in the benchmark: {controller.divergence}")
-        return dt
+        t = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=n_steps)
+        return time.perf_counter() - t
 
-    rows.append(("loop: excitation + sampling, no controller", timed(None)))
-    for name in ("fxlms", "mpsm-lms"):
-        ctrl = Testbed(scene, ident).with_controller(name).controller(plant.drive_limits)
-        ctrl.warm_up()
-        rows.append((f"closed loop, 4x4 {name} (R={ref.shape[1]}, path {ident.path.n_taps} taps)", timed(ctrl)))
+    def closed(engine, name):
+        ctrl = None
+        if name != "off":
+            ctrl = Testbed(scene, ident).with_controller(name).controller(plant.drive_limits)
+            ctrl.warm_up()
+        loop = loops[engine]
 
-    print(f"gearbox model, physics {physics_hz:g} Hz, control {physics_hz / div:g} Hz, {args.seconds:g} s per row\n")
-    print(f"{'loop':<58}{'us/step':>9}{'steps/s':>11}{'x real time':>13}{'x bare':>8}")
-    for label, dt in rows:
-        print(f"{label:<58}{dt * 1e6:>9.2f}{1 / dt:>11,.0f}{1 / (dt * physics_hz):>13.2f}{dt / bare:>8.2f}")
+        def run():
+            plant.set_state(state)
+            loop.reset()
+            if ctrl is not None:
+                ctrl.reset()
+            t = time.perf_counter()
+            loop.run(n_ticks, excitation=exc, reference=ref if ctrl is not None else None, controller=ctrl)
+            dt = time.perf_counter() - t
+            run.diverged = ctrl is not None and ctrl.divergence is not None
+            return dt
 
-    out = subprocess.run(
-        [sys.executable, __file__, "--child", str(args.long_s)], capture_output=True, text=True, check=True
-    )
-    long = json.loads(out.stdout.strip().splitlines()[-1])
+        run.diverged = False
+        return run
+
+    rows = {"bare mj_step(m, d, nstep) (baseline)": bare}
+    rows["compiled loop: excitation + sampling, no controller"] = closed("compiled", "off")
+    rows["python loop: excitation + sampling, no controller"] = closed("python", "off")
+    for name in controller_names():
+        rows[f"compiled closed loop, 4x4 {name}"] = closed("compiled", name)
+    rows["python closed loop, 4x4 fxlms"] = closed("python", "fxlms")
+    for fn in rows.values():  # compile / warm every path before timing
+        fn()
+    times = {label: [] for label in rows}
+    for _ in range(args.reps):
+        for label, fn in rows.items():
+            times[label].append(fn() / n_steps)
+    base = min(times["bare mj_step(m, d, nstep) (baseline)"])
+
     print(
-        f"\nsimulate(): {long['sim_s']:.1f} s simulated (MPSM-LMS, all channels kept at the control rate) in "
-        f"{long['wall_s']:.1f} s wall ({long['sim_s'] / long['loop_wall_s']:.2f} x real time in the loop), "
-        f"peak RSS {long['peak_rss_mib']:.0f} MiB, diverged: {long['diverged']}"
+        f"gearbox model, physics {physics_hz:g} Hz, control {physics_hz / div:g} Hz, path {ident.path.n_taps} taps, "
+        f"{args.seconds:g} s simulated per row, {args.reps} interleaved repetitions\n"
     )
+    print(f"{'loop':<56}{'us/step':>9}{'spread':>8}{'x real time':>13}{'x bare':>8}")
+    for label, ts in times.items():
+        lo, hi = min(ts), max(ts)
+        flag = "  (diverged)" if getattr(rows[label], "diverged", False) else ""
+        print(f"{label:<56}{lo * 1e6:>9.2f}{(hi - lo) / lo:>8.1%}{1 / (lo * physics_hz):>13.2f}{lo / base:>8.3f}{flag}")
+
+    lengths = [float(x) for x in args.memory.split(",") if x.strip()]
+    if lengths:
+        print(f"\npeak RSS of `mslms run {BENCH.relative_to(REPO)} --set sim.on_s=...` (one process each):")
+        res = [(s, *_peak_rss_mib(s)) for s in lengths]
+        for s, rss, wall in res:
+            print(f"  on_s = {s:>7g} s: {rss:8.0f} MiB  ({rss / res[0][1]:.3f} x the first), {wall:.1f} s wall")
 
 
 if __name__ == "__main__":

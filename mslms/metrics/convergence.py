@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.arrays import BLOCK_ROWS, DiskArray
 from ..core.validation import check_float
 from .tones import as_channels
 
@@ -116,7 +117,9 @@ def convergence_time_s(
         Seconds after ``t_on_s`` (the largest over channels); None when a channel never settles or the
         record after switch-on is too short (see the module docstring).
     """
-    es = as_channels("e", e)
+    es = e if isinstance(e, DiskArray) else as_channels("e", e)
+    if es.ndim != 2:
+        raise ValueError(f"e must have shape (n, channels), got shape {es.shape}")
     fs_hz = check_float("fs_hz", fs_hz, 0.0, low_open=True)
     t_on_s = check_float("t_on_s", t_on_s, 0.0)
     tol_db = check_float("tol_db", tol_db, 0.0, low_open=True)
@@ -128,16 +131,50 @@ def convergence_time_s(
     start = _first_sample(t_on_s, fs_hz)
     if n - start < max(w, nf):
         return None
-    final = np.sqrt(np.mean(es[n - nf :] ** 2, axis=0))
-    r = np.sqrt(_running_ms(es, start, w))
+    final = np.sqrt(np.mean(np.asarray(es[n - nf :]) ** 2, axis=0))
     band = 10.0 ** (tol_db / 20.0)
-    inside = (r >= final / band) & (r <= final * band)
+    last_bad = _last_windows_outside(es, start, w, final / band, final * band)
+    n_windows = n - start - w + 1
     worst = 0.0
     for ch in range(es.shape[1]):
-        bad = np.flatnonzero(~inside[:, ch])
-        first = 0 if bad.size == 0 else int(bad[-1]) + 1
+        first = int(last_bad[ch]) + 1
         a = start + first  # first sample of the first window from which it stays inside
-        if first == r.shape[0] or a > n - nf:  # never inside, or still leaving the band in the final window
+        if first == n_windows or a > n - nf:  # never inside, or still leaving the band in the final window
             return None
         worst = max(worst, (a + (w - 1) / 2.0) / fs_hz - t_on_s)
     return worst
+
+
+def _last_windows_outside(es, start: int, w: int, low: np.ndarray, high: np.ndarray, block: int = BLOCK_ROWS):
+    """Per channel, the index (windows counted from ``start``) of the last running-RMS window outside
+    [low, high], or -1.
+
+    The same numbers as :func:`_running_ms` (the tail sums are accumulated from the end in the same order,
+    carried from block to block), scanned backwards block by block: a long record, in memory or on disk, is
+    never squared or summed whole.
+    """
+    n_sq = es.shape[0] - start
+    L = es.shape[1]
+    block = max(block, w + 1)  # a block's windows reach at most w rows into the next one
+    last = np.full(L, -1, dtype=np.int64)
+    open_ch = np.ones(L, dtype=bool)
+    later = np.zeros((1, L))  # tail sums of the rows after the current block (tail[n_sq] = 0)
+    for b1 in range(n_sq, 0, -block):
+        b0 = max(0, b1 - block)
+        sq = np.asarray(es[start + b0 : start + b1]) ** 2
+        tail = np.cumsum(np.concatenate([later[:1], sq[::-1]]), axis=0)[1:][::-1]  # tail[b0 .. b1)
+        both = np.concatenate([tail, later])  # tail sums b0 .. b1 + len(later)
+        hi = min(b1, n_sq - w + 1)  # windows a in [b0, hi) are whole
+        if hi > b0:
+            ms = np.maximum((both[: hi - b0] - both[w : w + hi - b0]) / w, 0.0)
+            r = np.sqrt(ms)
+            outside = ~((r >= low) & (r <= high))
+            for ch in np.flatnonzero(open_ch):
+                bad = np.flatnonzero(outside[:, ch])
+                if bad.size:
+                    last[ch] = b0 + int(bad[-1])
+                    open_ch[ch] = False
+            if not open_ch.any():
+                break
+        later = both[: w + 1]
+    return last

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.arrays import DiskArray, row_blocks
 from ..core.validation import check_array, check_float
 from .tones import as_channels
 
@@ -61,6 +62,8 @@ def effort(drive_v: Any, limits_v: Any = None, rel_tol: float = 1e-6) -> dict[st
         ``saturated_fraction`` (float in [0, 1]: samples with any actuator at a limit),
         ``rms_v_per_actuator``, ``peak_v_per_actuator``, ``saturated_fraction_per_actuator`` (each (M,)).
     """
+    if isinstance(drive_v, DiskArray):
+        return _effort_blocks(drive_v, limits_v, rel_tol)
     v = as_channels("drive_v", drive_v)
     rel_tol = check_float("rel_tol", rel_tol, 0.0, 1.0, high_open=True)
     lim = _check_limits(limits_v, v.shape[1])
@@ -78,4 +81,33 @@ def effort(drive_v: Any, limits_v: Any = None, rel_tol: float = 1e-6) -> dict[st
         "rms_v_per_actuator": rms,
         "peak_v_per_actuator": peak,
         "saturated_fraction_per_actuator": np.mean(at, axis=0),
+    }
+
+
+def _effort_blocks(drive_v: DiskArray, limits_v: Any, rel_tol: float) -> dict[str, Any]:
+    """:func:`effort` of a record on disk, accumulated block by block (sums in another order: equal to the
+    in-memory result to rounding)."""
+    if drive_v.ndim != 2 or drive_v.shape[0] < 1:
+        raise ValueError(f"drive_v must have shape (n, actuators) with n >= 1, got shape {drive_v.shape}")
+    rel_tol = check_float("rel_tol", rel_tol, 0.0, 1.0, high_open=True)
+    n, m = drive_v.shape
+    lim = _check_limits(limits_v, m)
+    sumsq, peak = np.zeros(m), np.zeros(m)
+    at_count, any_count = np.zeros(m), 0.0
+    for _, v in row_blocks(drive_v):
+        sumsq += np.sum(v * v, axis=0)
+        peak = np.maximum(peak, np.max(np.abs(v), axis=0))
+        if lim is not None:
+            tol = rel_tol * (lim[:, 1] - lim[:, 0])
+            at = (v >= lim[:, 1] - tol) | (v <= lim[:, 0] + tol)
+            at_count += np.sum(at, axis=0)
+            any_count += float(np.sum(np.any(at, axis=1)))
+    rms = np.sqrt(sumsq / n)
+    return {
+        "rms_v": float(np.max(rms)),
+        "peak_v": float(np.max(peak)),
+        "saturated_fraction": any_count / n,
+        "rms_v_per_actuator": rms,
+        "peak_v_per_actuator": peak,
+        "saturated_fraction_per_actuator": at_count / n,
     }

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.arrays import DiskArray, row_blocks, tail_rows
 from ..testbed.evaluate import steady_windows
 from . import pyplot, save
 
@@ -158,6 +159,27 @@ def envelope(t: np.ndarray, x: np.ndarray, max_points: int = _MAX_TRACE_POINTS) 
     return np.repeat(tm, 2), np.column_stack([lo, hi]).ravel()
 
 
+def envelope_rows(t: np.ndarray, x, column: int, max_points: int = _MAX_TRACE_POINTS):
+    """:func:`envelope` of column ``column`` of an ndarray or of a record on disk, read block by block."""
+    if not isinstance(x, DiskArray):
+        return envelope(t, x[:, column], max_points)
+    n = x.shape[0]
+    if n <= max_points:
+        return envelope(t, np.asarray(x)[:, column], max_points)
+    nb = max_points // 2
+    edges = np.linspace(0, n, nb + 1).astype(int)
+    lo, hi = np.full(nb, np.inf), np.full(nb, -np.inf)
+    for a, block in row_blocks(x):
+        col = block[:, column]
+        i0, i1 = np.searchsorted(edges, [a, a + col.size], side="right") - 1
+        for i in range(max(i0, 0), min(i1, nb - 1) + 1):  # the bins this block overlaps
+            seg = col[max(edges[i], a) - a : min(edges[i + 1], a + col.size) - a]
+            if seg.size:
+                lo[i], hi[i] = min(lo[i], seg.min()), max(hi[i], seg.max())
+    tm = t[(edges[:-1] + edges[1:]) // 2]
+    return np.repeat(tm, 2), np.column_stack([lo, hi]).ravel()
+
+
 def limit_rows(limits, m: int) -> np.ndarray | None:
     """Drive limits as an (M, 2) array of (low, high), or None (scalar L means (-L, L))."""
     if limits is None:
@@ -290,10 +312,11 @@ def _drive(result, summary, path: Path) -> Path:
     t_on = result.n_off / fs
     names = list(result.actuator_names) or [f"actuator {i}" for i in range(result.drive.shape[1])]
     M = result.drive.shape[1]
-    drive = result.drive[result.n_off :]
+    drive = tail_rows(result.drive, result.n_off)
     t = np.arange(drive.shape[0]) / fs
     lim = limit_rows(result.drive_limits, M)
-    peak = float(np.max(np.abs(drive))) if drive.size else 0.0
+    traces = [envelope_rows(t, drive, m) for m in range(M)] if drive.shape[0] else []
+    peak = max((float(np.max(np.abs(vv))) for _, vv in traces), default=0.0)
     # limits far outside the drive would flatten it to a line: then they are named instead of drawn in view
     lim_in_view = lim is not None and peak >= _LIMITS_IN_VIEW * float(np.min(np.abs(lim)))
     fig, axes = plt.subplots(max(M, 1), 1, figsize=(10, 1.7 * max(M, 1) + 1.0), sharex=True, sharey=True, squeeze=False)
@@ -301,7 +324,7 @@ def _drive(result, summary, path: Path) -> Path:
         if m >= M or drive.shape[0] == 0:
             ax.text(0.5, 0.5, "no drive recorded in the on window", transform=ax.transAxes, ha="center")
             continue
-        tt, vv = envelope(t, drive[:, m])
+        tt, vv = traces[m]
         ax.plot(tt, vv, lw=0.5, color="tab:green", label="drive")
         if lim_in_view:
             ax.axhline(lim[m, 0], color="k", ls="--", lw=0.8, label="drive limits")

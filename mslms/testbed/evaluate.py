@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.arrays import max_value, tail_rows
 from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
 from ..metrics.tones import ratio_db
 from .results import SimResult
@@ -35,7 +36,7 @@ def lines_under_nyquist(lines, nominal_shaft_hz: float, shaft_hz: float, control
 
 def line_orders(r: SimResult) -> list[tuple[str, float]]:
     """(label, shaft order) of every excitation line under the control-rate Nyquist frequency."""
-    return lines_under_nyquist(r.lines, r.scene.excitation.shaft_hz, float(np.max(r.shaft_hz)), r.control_hz)
+    return lines_under_nyquist(r.lines, r.scene.excitation.shaft_hz, max_value(r.shaft_hz), r.control_hz)
 
 
 def summarize(r: SimResult) -> dict:
@@ -61,12 +62,12 @@ def summarize(r: SimResult) -> dict:
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
     t_conv = None
     if not r.diverged and r.n_samples - r.n_off > 0:
-        e_on = r.error[r.n_off :]
+        e_on = tail_rows(r.error, r.n_off)  # a long record on disk is read block by block
         dur = e_on.shape[0] / r.control_hz
         t_conv = convergence_time_s(
             e_on, r.control_hz, 0.0, tol_db=1.0, smooth_s=min(0.05, dur / 10), final_window_s=min(0.5, dur / 4)
         )
-    eff = effort(r.drive[r.n_off :], r.drive_limits) if r.n_samples > r.n_off else None
+    eff = effort(tail_rows(r.drive, r.n_off), r.drive_limits) if r.n_samples > r.n_off else None
     sim_s = r.n_samples / r.control_hz
     return {
         "scene": r.scene.name,

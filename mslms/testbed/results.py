@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.arrays import write_npz
 from ..core.atomic import atomic_path, write_json
 from .scene import Scene, scene_from_mapping
 
@@ -22,7 +23,9 @@ class SimResult:
     Attributes
     ----------
     error : ndarray, shape (n, L)
-        Sampled error-sensor signals (dynamic part, sensor units), off window then on window.
+        Sampled error-sensor signals (dynamic part, sensor units), off window then on window.  In a run too
+        long to hold in memory the records are :class:`~mslms.core.arrays.DiskArray` (row slices read from
+        disk); a loaded result holds ndarrays.
     drive : ndarray, shape (n, M)
         Drive applied during each tick, V.
     monitor : ndarray, shape (n // record_divider, P)
@@ -98,9 +101,8 @@ class SimResult:
         out = Path(out_dir)
         npz = out / "result.npz"
         meta = self.meta()
-        with atomic_path(npz) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **{k: getattr(self, k) for k in _ARRAYS})
+        with atomic_path(npz) as tmp:  # long records on disk are copied block by block
+            write_npz(tmp, {"meta": np.array(json.dumps(meta)), **{k: getattr(self, k) for k in _ARRAYS}})
         write_json(out / "scene.json", self.scene.to_dict())
         return npz
 

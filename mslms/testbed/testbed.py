@@ -11,7 +11,9 @@ meet only in :class:`~mslms.testbed.loop.ClosedLoop`.
 from __future__ import annotations
 
 import os
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -20,8 +22,10 @@ import numpy as np
 from ..control import Decentralized, controller_needs, get_controller, make_controller
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
+from . import records
 from .identify import PathIdentification, identify_control_path, linearization_check
-from .loop import ClosedLoop, LoopRecord
+from .loop import ClosedLoop
+from .records import RunRecords
 from .results import SimResult
 from .scene import Scene, SceneError
 
@@ -238,13 +242,14 @@ class Testbed:
                 f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
                 f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)"
             )
-        _check_memory(self.scene, plant, n_off + n_on)
+        _check_memory(self.scene, plant, self.n_refs, n_off + n_on)
         ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
         gen = self.excitation(physics_hz)
         n = n_off + n_on
         ctrl = self.controller(plant.drive_limits)
         every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
-        rec = _Records(n, plant, self.n_refs, s.record_divider, ctrl, n_on, every)
+        rec = RunRecords(n, plant, self.n_refs, s.record_divider, ctrl, n_on, every)
+        rec.keep_error_rows(n_off // 2, n_off)  # the watchdog's reference level, read during the run
         if ctrl is not None:
             _warn_unstable_feedback(ctrl, ident)
             self._warn_fixed_lines()
@@ -254,28 +259,28 @@ class Testbed:
             from tqdm import tqdm
 
             bar = tqdm(total=n, unit="tick", desc=f"{self.scene.name}: {self.scene.controller.name}", leave=False)
-        prog = _Progress(bar)
+        prog = _Progress(bar, total=n, label=f"{self.scene.name}: {self.scene.controller.name}")
         loop.reset()
         t_loop = time.perf_counter()
         try:
             for k0, m in _chunks(0, n_off):
                 self._chunk(loop, gen, rec, k0, m, None, s.record_divider, prog, 0, 0)
             if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
-                ctrl.arm_watchdog(max(float(np.mean(rec.error[n_off // 2 : n_off] ** 2)), 1e-300))
+                ctrl.arm_watchdog(max(float(np.mean(rec.error_rows(n_off // 2, n_off) ** 2)), 1e-300))
             for k0, m in _chunks(n_off, n):
                 self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
+            if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
+                rec.add_weights(np.ravel(ctrl.weights)[None, :], np.array([n - 1], dtype=np.int64))
+            rec.finish()
+        except BaseException:
+            rec.discard()  # Ctrl-C or an error: nothing half-written is left behind
+            raise
         finally:
             if bar is not None:
                 bar.close()
-        if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
-            rec.add_weights(np.ravel(ctrl.weights)[None, :], np.array([n - 1], dtype=np.int64))
         loop_wall_s = time.perf_counter() - t_loop
         divergence = None if ctrl is None else ctrl.divergence
-        weights = (
-            rec.weights.reshape((rec.weights.shape[0], *ctrl.weights.shape))
-            if ctrl is not None
-            else np.zeros((0, 0, 0, 0))
-        )
+        weights = rec.weights_as(ctrl.weights.shape) if ctrl is not None else np.zeros((0, 0, 0, 0))
         return SimResult(
             scene=self.scene,
             controller=self.scene.controller.name,
@@ -352,16 +357,25 @@ def _physical_memory_bytes() -> int:
         return 1 << 62
 
 
-def _check_memory(scene: Scene, plant: MujocoPlant, n_ticks: int) -> None:
-    """Refuse, before anything is generated, a run whose control-rate records would not fit in memory."""
-    need = n_ticks * _Records.bytes_per_tick(plant, scene.sim.record_divider)
-    have = _physical_memory_bytes()
-    if need > 0.5 * have:
-        s = scene.sim
+def _check_memory(scene: Scene, plant: MujocoPlant, n_refs: int, n_ticks: int) -> None:
+    """Refuse, before anything is generated, a run whose control-rate records would not fit: in memory (half
+    of it) when they are short, on the scratch disk (90 % of its free space) when they are streamed there."""
+    need = n_ticks * RunRecords.bytes_per_tick(plant, n_refs, scene.sim.record_divider)
+    s = scene.sim
+    what = (
+        f"{scene.path or scene.name}: sim.off_s + sim.on_s = {s.off_s + s.on_s:g} s needs about {need / 2**30:.3g} GiB"
+    )
+    if need <= records.IN_MEMORY_BYTES:
+        have = _physical_memory_bytes()
+        if need > 0.5 * have:
+            raise SceneError(f"{what} of memory (this machine has {have / 2**30:.3g} GiB): shorten sim.on_s")
+        return
+    where = tempfile.gettempdir()
+    free = shutil.disk_usage(where).free
+    if need > 0.9 * free:
         raise SceneError(
-            f"{scene.path or scene.name}: sim.off_s + sim.on_s = {s.off_s + s.on_s:g} s needs about "
-            f"{need / 2**30:.3g} GiB of memory for its records (this machine has {have / 2**30:.3g} GiB): "
-            "shorten sim.on_s"
+            f"{what} of records, streamed to {where} ({free / 2**30:.3g} GiB free; TMPDIR chooses the folder): "
+            "shorten sim.on_s or free disk space"
         )
 
 
@@ -387,54 +401,46 @@ def _warn_unstable_feedback(ctrl, ident: PathIdentification | None) -> None:
 
 @dataclass
 class _Progress:
+    """The progress bar, and one line on stderr with the wall time a long run will take (measured over its
+    first ``ESTIMATE_AFTER_S`` of loop time)."""
+
     bar: object = None
+    total: int = 0
+    label: str = ""
+    done: int = 0
+    t0: float = 0.0
+    announced: bool = False
+
+    ESTIMATE_AFTER_S = 2.0
+    LONG_S = 60.0
 
     def __call__(self, n):
         if self.bar is not None:
             self.bar.update(n)
+        if self.t0 == 0.0:
+            self.t0 = time.perf_counter()
+        self.done += n
+        spent = time.perf_counter() - self.t0
+        if not self.announced and spent >= self.ESTIMATE_AFTER_S and self.done < self.total:
+            self.announced = True
+            left = spent * (self.total - self.done) / self.done
+            if left > self.LONG_S:
+                print(
+                    f"mslms: {self.label}: about {_duration(left)} of wall time left at the rate so far; "
+                    "Ctrl-C stops the run (nothing is written)",
+                    file=sys.stderr,
+                )
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def _chunks(start: int, stop: int):
     """(first tick, ticks) of the loop calls covering ticks start .. stop."""
     for k0 in range(start, stop, _CHUNK_TICKS):
         yield k0, min(_CHUNK_TICKS, stop - k0)
-
-
-class _Records:
-    """The control-rate records of one run, allocated once at their final size and filled chunk by chunk."""
-
-    def __init__(self, n: int, plant: MujocoPlant, n_refs: int, record_divider: int, ctrl, n_on: int, every: int):
-        self.error = np.empty((n, plant.n_err))
-        self.drive = np.empty((n, plant.n_act))
-        self.monitor = np.empty((-(-n // record_divider), len(plant.monitor_names)))
-        self.reference = np.empty((n, n_refs))
-        self.excitation_n = np.empty(n)
-        self.shaft_hz = np.empty(n)
-        n_w = -(-n_on // every) if ctrl is not None else 0
-        self.weights = np.empty((n_w, np.size(ctrl.weights) if ctrl is not None else 0))
-        self.weight_index = np.empty(n_w, dtype=np.int64)
-        self._rd = record_divider
-        self._nw = 0
-
-    @staticmethod
-    def bytes_per_tick(plant: MujocoPlant, record_divider: int) -> float:
-        return 8.0 * (plant.n_err + plant.n_act + len(plant.monitor_names) / record_divider + 16 + 2)
-
-    def add(self, k0: int, seg: LoopRecord, reference, excitation_n, shaft_hz) -> None:
-        m = seg.error.shape[0]
-        self.error[k0 : k0 + m] = seg.error
-        self.drive[k0 : k0 + m] = seg.drive
-        j0 = -(-k0 // self._rd)
-        self.monitor[j0 : j0 + seg.monitor.shape[0]] = seg.monitor
-        self.reference[k0 : k0 + m] = reference
-        self.excitation_n[k0 : k0 + m] = excitation_n
-        self.shaft_hz[k0 : k0 + m] = shaft_hz
-        self.add_weights(seg.weights, seg.weight_index)
-
-    def add_weights(self, w: np.ndarray, index: np.ndarray) -> None:
-        k = w.shape[0]
-        if k == 0:
-            return
-        self.weights[self._nw : self._nw + k] = w
-        self.weight_index[self._nw : self._nw + k] = index
-        self._nw += k
