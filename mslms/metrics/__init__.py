@@ -15,7 +15,7 @@ checks of :mod:`mslms.core.validation`), never mujoco, matplotlib or viser.
 from .broadband import band_rms, broadband_attenuation_db
 from .convergence import convergence_time_s, running_rms
 from .effort import effort
-from .frf import FRF, frf_magnitude_db, h1_frf, sdof_force_transmissibility
+from .frf import FRF, frf_magnitude_db, h1_frf, sdof_force_transmissibility, sdof_force_transmissibility_semi_implicit
 from .tones import tone_amplitudes, tone_attenuation_db, tone_phasors, tone_window
 
 __all__ = [
@@ -28,6 +28,7 @@ __all__ = [
     "h1_frf",
     "running_rms",
     "sdof_force_transmissibility",
+    "sdof_force_transmissibility_semi_implicit",
     "tone_amplitudes",
     "tone_attenuation_db",
     "tone_phasors",

@@ -144,3 +144,49 @@ def sdof_force_transmissibility(freq_hz: Any, m_kg: float, k_n_per_m: float, c_n
     den = (1.0 - r * r) ** 2 + (2.0 * zeta * r) ** 2
     with np.errstate(divide="ignore"):
         return np.sqrt(num / den)
+
+
+def sdof_force_transmissibility_semi_implicit(
+    freq_hz: Any, m_kg: float, k_n_per_m: float, c_ns_per_m: float, dt_s: float
+) -> np.ndarray:
+    """|F_base / F| of the same SDOF as :func:`sdof_force_transmissibility`, integrated as MuJoCo's
+    ``implicitfast`` integrates it: the exact response of the simulated discrete system.
+
+    One step of length dt: the damping implicit in the velocity update, the position from the new velocity,
+
+        v+ = v + β (F - k x - c v),   β = dt / (m + c dt),      x+ = x + dt v+,
+
+    and the base force read at the start of the step, y = k x + c v.  With s = [x, v],
+    A = [[1 - dt β k, dt (1 - β c)], [-β k, 1 - β c]], B = [dt β, β], C = [k, c] and
+    H(f) = C (z I - A)^-1 B at z = exp(j 2π f dt).  It tends to the continuous closed form as dt -> 0, at
+    first order in dt (for the bench, 50 kg on 2e7 N/m, ζ = 0.05, at dt = 5e-5 s: 0.27 dB at 5 fn).
+
+    Parameters
+    ----------
+    freq_hz : array_like, shape (nf,)
+        Frequencies, Hz, >= 0.
+    m_kg, k_n_per_m, c_ns_per_m : float
+        Mass (> 0), stiffness (> 0) and damping (>= 0).
+    dt_s : float
+        Time step, s, > 0.
+
+    Returns
+    -------
+    ndarray, shape (nf,)
+        Transmissibility magnitude (dimensionless).
+    """
+    f = check_array("freq_hz", freq_hz, ndim=1)
+    m = check_float("m_kg", m_kg, 0.0, low_open=True)
+    k = check_float("k_n_per_m", k_n_per_m, 0.0, low_open=True)
+    c = check_float("c_ns_per_m", c_ns_per_m, 0.0)
+    dt = check_float("dt_s", dt_s, 0.0, low_open=True)
+    beta = dt / (m + c * dt)
+    a = np.array([[1.0 - dt * beta * k, dt * (1.0 - beta * c)], [-beta * k, 1.0 - beta * c]])
+    b = np.array([dt * beta, beta])
+    cv = np.array([k, c])
+    z = np.exp(2j * np.pi * f * dt)
+    # C (zI - A)^-1 B for a 2x2 A in closed form: adj(zI - A) B / det(zI - A)
+    det = (z - a[0, 0]) * (z - a[1, 1]) - a[0, 1] * a[1, 0]
+    x0 = (z - a[1, 1]) * b[0] + a[0, 1] * b[1]
+    x1 = a[1, 0] * b[0] + (z - a[0, 0]) * b[1]
+    return np.abs((cv[0] * x0 + cv[1] * x1) / det)

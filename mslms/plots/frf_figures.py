@@ -37,6 +37,9 @@ def write_transmissibility_figure(data: dict, out_path) -> Path:
     if not paths:
         raise ValueError("data['paths'] must hold at least one path, got none")
     keep = f > 0
+    fc = np.asarray(data["controlled_freq_hz"], dtype=float) if data.get("controlled_freq_hz") is not None else f
+    keep_c = fc > 0
+    method = data.get("method", "h1")
     n = len(paths)
     fig, axes = plt.subplots(n, 1, figsize=(8.5, 2.6 * n + 0.7), sharex=True, squeeze=False)
     for ax, (label, p) in zip(axes[:, 0], paths.items(), strict=True):
@@ -45,24 +48,35 @@ def write_transmissibility_figure(data: dict, out_path) -> Path:
             raise ValueError(f"path {label!r}: passive has {passive.size} values for {f.size} frequencies")
         ctrl = p.get("controlled")
         ctrl = None if ctrl is None else np.asarray(ctrl, dtype=float)
-        if ctrl is not None and ctrl.shape != f.shape:
-            raise ValueError(f"path {label!r}: controlled has {ctrl.size} values for {f.size} frequencies")
+        if ctrl is not None and ctrl.shape != fc.shape:
+            raise ValueError(f"path {label!r}: controlled has {ctrl.size} values for {fc.size} frequencies")
+        lin = p.get("linear")
+        lin = None if lin is None or method == "linear" else np.asarray(lin, dtype=float)
         peak = max(
             float(np.max(np.abs(passive[keep]), initial=0.0)),
-            0.0 if ctrl is None else float(np.max(np.abs(ctrl[keep]), initial=0.0)),
+            0.0 if ctrl is None else float(np.max(np.abs(ctrl[keep_c]), initial=0.0)),
             1e-300,
         )
         floor = 1e-8 * peak
-        ax.semilogx(f[keep], _mag_db(passive[keep], floor), "k-", lw=1.2, label="passive")
+        style = "k.-" if method == "sine" else "k-"
+        ax.semilogx(f[keep], _mag_db(passive[keep], floor), style, lw=1.2, ms=3, label=f"passive ({method})")
+        if lin is not None:
+            worst = p.get("passive_vs_linear_worst_db")
+            note = "" if worst is None else f", worst {worst:+.2f} dB"
+            ax.semilogx(
+                f[keep], _mag_db(lin[keep], floor), color="tab:blue", ls=":", lw=1.2, label=f"linearisation{note}"
+            )
         if ctrl is not None:
-            ax.semilogx(f[keep], _mag_db(ctrl[keep], floor), color="tab:red", ls="--", lw=1.2, label="controlled")
+            ax.semilogx(
+                fc[keep_c], _mag_db(ctrl[keep_c], floor), color="tab:red", ls="--", lw=1.2, label="controlled (h1)"
+            )
         unit = str(p.get("unit") or "1")
         ax.set_ylabel(f"|T|, dB re 1 {unit}", fontsize=8)
         ax.set_title(str(label) + ("" if ctrl is not None else "  (no controlled response)"), fontsize=9)
         ax.grid(True, which="both", lw=0.3, alpha=0.5)
         ax.legend(loc="best", fontsize=7, framealpha=0.85)
     if np.any(keep):
-        axes[-1, 0].set_xlim(float(f[keep].min()), float(f[keep].max()))
+        axes[-1, 0].set_xlim(float(f[keep].min()), float(f[keep].max()))  # the passive method's band
     axes[-1, 0].set_xlabel("frequency, Hz")
     fig.suptitle("transmissibility: passive vs controlled", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_size_inches()[1]))  # leave the suptitle its own row

@@ -21,7 +21,12 @@ import numpy as np
 
 from .resources import find_model, find_scene, shipped_scenes
 
-ENGINES = ("compiled", "python")  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
+ENGINES = ("compiled", "python")
+TRANSMISSIBILITY_METHODS = (
+    "h1",
+    "linear",
+    "sine",
+)  # see mslms.testbed.frequency_response  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
 
 
 class SceneError(ValueError):
@@ -192,14 +197,23 @@ class IdentificationSection:
 
 @dataclass(frozen=True, kw_only=True)
 class TransmissibilitySection:
-    """Broadband transmissibility measurement (H1 estimate)."""
+    """Transmissibility measurement: H1 under broadband force, or an exact method (mslms.testbed.frequency_response)."""
 
-    noise_rms_n: float = 500.0  # broadband mesh force for the measurement, N rms
+    method: str = "h1"  # passive curves: "h1" (broadband estimate), "linear" (linearisation), "sine" (stepped sine)
+    noise_rms_n: float = 500.0  # broadband mesh force for the measurement, N rms (the stepped sine's amplitude)
     duration_s: float = 2.0
     nperseg: int = 2048
     fmax_hz: float = 3000.0
+    sine_points: int = 40  # stepped sine: log-spaced frequencies from fmin_hz to fmax_hz
+    fmin_hz: float = 0.0  # stepped sine's lowest frequency; 0: fmax_hz / 100
 
     def check(self, err):
+        if self.method not in TRANSMISSIBILITY_METHODS:
+            err("method", self.method, " or ".join(repr(m) for m in TRANSMISSIBILITY_METHODS))
+        if self.sine_points < 2:
+            err("sine_points", self.sine_points, "an integer >= 2")
+        if not 0 <= self.fmin_hz < self.fmax_hz:
+            err("fmin_hz", self.fmin_hz, f">= 0 and < fmax_hz = {self.fmax_hz:g}")
         if not self.noise_rms_n > 0:
             err("noise_rms_n", self.noise_rms_n, "> 0")
         if not self.duration_s > 0:

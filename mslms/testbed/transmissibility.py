@@ -1,4 +1,5 @@
-"""Transmissibility of the struts: H1 estimates under broadband mesh-force excitation, passive and controlled.
+"""Transmissibility of the struts: H1 estimates under broadband mesh-force excitation, passive and controlled
+(the passive curves also by an exact method: :mod:`.frequency_response`).
 
 Paths: mesh force -> every foot load cell (N/N), and gearbox-end acceleration -> foot acceleration of the same
 strut ((m/s²)/(m/s²), with the gearbox end as the H1 input).  The broadband force is band-limited below the
@@ -15,10 +16,11 @@ import numpy as np
 from scipy import signal as sps
 
 from ..metrics import h1_frf
-from .scene import Scene
+from .scene import TRANSMISSIBILITY_METHODS, Scene
 from .testbed import Testbed, at_ticks
 
 _CONVERGE_S = 1.0
+_COMPARE_RANGE_DB = 40.0  # an exact method is compared with the linearisation where |H| is within this of its peak
 
 
 def _broadband(scene: Scene, n: int, physics_hz: float, control_hz: float, seed: int) -> np.ndarray:
@@ -84,27 +86,71 @@ def measure(scene: Scene, controlled: bool) -> dict:
     return out
 
 
-def transmissibility(scene: Scene, controller: str | None = None) -> dict:
-    """Passive and (unless the controller is ``off``) controlled transmissibility, JSON-ready."""
+def _magnitudes(h: dict, keep) -> dict:
+    return {label: np.abs(v[keep]).tolist() for label, v in h.items()}
+
+
+def transmissibility(scene: Scene, controller: str | None = None, method: str | None = None) -> dict:
+    """Passive and (unless the controller is ``off``) controlled transmissibility, JSON-ready.
+
+    ``method`` (default: the scene's ``transmissibility.method``) measures the passive curves: ``h1`` (the
+    broadband estimate), ``linear`` (the linearisation's exact response at the H1 grid) or ``sine`` (stepped
+    sine through the simulation, ``sine_points`` log-spaced frequencies).  The controlled curves are always
+    H1: an adaptive controller is not a linear time-invariant system.  Every method is compared with the
+    linearisation: ``paths[label]["linear"]`` on the passive grid and ``passive_vs_linear_worst_db`` (for H1
+    over the bins where the coherence is above 0.95).
+    """
+    from .frequency_response import linear_frf, stepped_sine, worst_difference_db
+
+    t = scene.transmissibility
+    method = method or t.method
+    if method not in TRANSMISSIBILITY_METHODS:
+        raise ValueError(f"--method must be one of {', '.join(TRANSMISSIBILITY_METHODS)}, got {method!r}")
     name = controller or scene.controller.name
     controlled_scene = scene.with_controller(name)  # checks the name before any simulation
-    passive = measure(scene.with_controller("off"), controlled=False)
+    passive_scene = scene.with_controller("off")
+    tb = Testbed(passive_scene)
     active = None if name == "off" else measure(controlled_scene, controlled=True)
-    keep = passive["freq_hz"] <= scene.transmissibility.fmax_hz
+    h1 = measure(passive_scene, controlled=False) if method == "h1" or active is None else None
+    grid_src = h1 if h1 is not None else active
+    h1_freq = grid_src["freq_hz"]
+    keep = (h1_freq > 0) & (h1_freq <= t.fmax_hz)
+    if method == "sine":
+        freq = np.geomspace(t.fmin_hz or t.fmax_hz / 100.0, t.fmax_hz, t.sine_points)
+        passive = stepped_sine(tb, freq, t.noise_rms_n)
+    else:
+        freq = h1_freq[keep]
+        passive = linear_frf(tb, freq) if method == "linear" else {k: v[keep] for k, v in h1["h"].items()}
+    linear = linear_frf(tb, freq) if method != "linear" else passive
     paths = {}
-    for label, h in passive["h"].items():
+    for label, h in passive.items():
+        if method == "h1":
+            mask = h1["coherence"][label][keep] > 0.95
+        else:  # a deep anti-resonance turns a tiny absolute difference into many dB: the band that carries the path
+            ref = np.abs(linear[label])
+            mask = ref >= 10.0 ** (-_COMPARE_RANGE_DB / 20.0) * ref.max()
+        worst = worst_difference_db(h, linear[label], mask)
+        coh = None if h1 is None or method != "h1" else h1["coherence"][label][keep].tolist()
         paths[label] = {
-            "unit": passive["unit"][label],
-            "passive": np.abs(h[keep]).tolist(),
-            "passive_coherence": passive["coherence"][label][keep].tolist(),
+            "unit": grid_src["unit"][label],
+            "passive": np.abs(h).tolist(),
+            "passive_coherence": coh,
+            "linear": np.abs(linear[label]).tolist(),
+            "passive_vs_linear_worst_db": worst["worst_db"],
+            "passive_vs_linear_worst_hz": None if worst["index"] is None else float(freq[worst["index"]]),
             "controlled": None if active is None else np.abs(active["h"][label][keep]).tolist(),
             "controlled_coherence": None if active is None else active["coherence"][label][keep].tolist(),
         }
     return {
         "scene": scene.name,
         "controller": name,
-        "freq_hz": passive["freq_hz"][keep].tolist(),
+        "method": method,
+        "freq_hz": freq.tolist(),
+        "controlled_freq_hz": None if active is None else h1_freq[keep].tolist(),
+        "passive_vs_linear_band": "coherence > 0.95"
+        if method == "h1"
+        else f"within {_COMPARE_RANGE_DB:g} dB of the path's peak",
         "paths": paths,
         "diverged": bool(active and active["diverged"]),
-        "settings": asdict(scene.transmissibility),
+        "settings": asdict(t),
     }

@@ -1,0 +1,97 @@
+"""Exact frequency responses (mslms/testbed/frequency_response.py) against closed forms and each other.
+
+- bench: the linearisation and the stepped sine equal the discrete closed form of the simulated SDOF (the
+  ``implicitfast`` step, derived in ``metrics.frf``) from 0.2 to 5 fn, and the continuous closed form within
+  0.1 dB up to 2.5 fn (above, the 20 kHz time step itself departs from it: first order in dt);
+- the discrete closed form tends to the continuous one as dt -> 0, with first-order error;
+- gearbox: the linearisation and the stepped sine through the simulation agree on every path;
+- ``transmissibility`` reports the method, the linearisation alongside and its worst difference.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from mslms.metrics import sdof_force_transmissibility, sdof_force_transmissibility_semi_implicit
+from mslms.testbed.frequency_response import linear_frf, stepped_sine
+from mslms.testbed.scene import SceneError, load_scene
+from mslms.testbed.testbed import Testbed
+from mslms.testbed.transmissibility import transmissibility
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = REPO / "scenes" / "bench_strut.toml"
+GEARBOX = REPO / "scenes" / "gearbox_mesh.toml"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    scene = load_scene(BENCH, [("sim.settle_s", 0.1)]).with_controller("off")
+    m = mujoco.MjModel.from_xml_path(str(scene.model_path()))
+    k = float(m.tendon_stiffness[m.tendon("strut").id])
+    c = float(m.tendon_damping[m.tendon("strut").id])
+    mass = float(m.body_mass[m.body("mass").id])
+    return Testbed(scene), mass, k, c, float(m.opt.timestep)
+
+
+def _db(a, b):
+    return 20.0 * np.log10(np.abs(a) / np.abs(b))
+
+
+def test_discrete_closed_form_tends_to_the_continuous_one_at_first_order():
+    m, k, c = 50.0, 2e7, 3162.28
+    f = np.geomspace(20.0, 500.0, 30)
+    cont = sdof_force_transmissibility(f, m, k, c)
+    e1 = np.max(np.abs(_db(sdof_force_transmissibility_semi_implicit(f, m, k, c, 5e-5), cont)))
+    e2 = np.max(np.abs(_db(sdof_force_transmissibility_semi_implicit(f, m, k, c, 2.5e-5), cont)))
+    assert 1.8 < e1 / e2 < 2.2  # halving dt halves the difference
+    assert e1 < 0.5
+
+
+def test_bench_linearisation_and_stepped_sine_equal_the_simulated_closed_form(bench):
+    tb, mass, k, c, dt = bench
+    fn = np.sqrt(k / mass) / (2 * np.pi)
+    f = fn * np.geomspace(0.2, 5.0, 15)
+    exact = sdof_force_transmissibility_semi_implicit(f, mass, k, c, dt)
+    lin = linear_frf(tb, f)["mesh->foot_force:z"]
+    sine = stepped_sine(tb, f, 100.0)["mesh->foot_force:z"]
+    assert np.max(np.abs(_db(lin, exact))) < 1e-3
+    assert np.max(np.abs(_db(sine, exact))) < 0.02
+    cont = sdof_force_transmissibility(f, mass, k, c)
+    low = f <= 2.5 * fn
+    for h in (lin, sine):
+        assert np.max(np.abs(_db(h[low], cont[low]))) < 0.1
+    # the peak is the resonance, at fn within the grid's spacing
+    assert abs(np.log(f[np.argmax(np.abs(lin))] / fn)) < np.log(f[1] / f[0])
+
+
+def test_gearbox_linearisation_agrees_with_the_stepped_sine_through_the_simulation():
+    tb = Testbed(load_scene(GEARBOX).with_controller("off"))
+    f = np.array([60.0, 224.6, 410.0, 930.0, 1860.0])
+    lin, sine = linear_frf(tb, f), stepped_sine(tb, f, 500.0, settle_s=0.4)
+    assert set(lin) == set(sine) and len(lin) == 8
+    for label in lin:
+        strong = np.abs(lin[label]) > 1e-2 * np.abs(lin[label]).max()
+        assert np.max(np.abs(_db(sine[label][strong], lin[label][strong]))) < 0.1, label
+
+
+def test_transmissibility_reports_the_method_and_the_linearisation(bench):
+    tb, *_ = bench
+    scene = tb.scene
+    d = transmissibility(scene, "off", "linear")
+    p = d["paths"]["mesh->foot_force:z"]
+    assert d["method"] == "linear" and p["passive"] == p["linear"] and p["passive_vs_linear_worst_db"] == 0.0
+    d = transmissibility(load_scene(BENCH, [("transmissibility.duration_s", 2.0)]), "off", "h1")
+    p = d["paths"]["mesh->foot_force:z"]
+    assert d["method"] == "h1" and abs(p["passive_vs_linear_worst_db"]) < 1.0 and p["passive_coherence"]
+    assert len(p["linear"]) == len(p["passive"]) == len(d["freq_hz"])
+    with pytest.raises(ValueError, match="--method must be one of h1, linear, sine, got 'exact'"):
+        transmissibility(scene, "off", "exact")
+
+
+def test_bad_method_in_a_scene_names_the_key():
+    with pytest.raises(SceneError, match=r"transmissibility\.method = 'fft' is invalid; must be 'h1' or 'linear'"):
+        load_scene(BENCH, [("transmissibility.method", "fft")])
