@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -11,7 +13,7 @@ import numpy as np
 
 from ..core.arrays import write_npz
 from ..core.atomic import atomic_path, write_json
-from .scene import Scene, scene_from_mapping
+from .scene import Scene, SceneError, scene_from_mapping
 
 _ARRAYS = ("error", "drive", "monitor", "reference", "excitation_n", "shaft_hz", "weights", "weight_index")
 
@@ -108,20 +110,73 @@ class SimResult:
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
-        """Load from a run folder or a ``result.npz``."""
+        """Load from a run folder or a ``result.npz``.
+
+        Raises
+        ------
+        FileNotFoundError
+            No such file.
+        ResultError
+            A file that is not a whole result written by ``mslms run`` (truncated, corrupted, another
+            program's, an inconsistent record): one line naming the file and what is wrong.
+        """
         p = Path(path)
         if p.is_dir():
             p = p / "result.npz"
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such result file (expected a folder written by `mslms run`)")
-        with np.load(p, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in _ARRAYS}
-        if meta.get("drive_limits") is not None:
-            meta["drive_limits"] = tuple(meta["drive_limits"])
-        meta["lines"] = [tuple(x) for x in meta["lines"]]
-        meta["scene"] = _saved_scene(meta["scene"], p)
-        return cls(**meta, **arrays)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                missing = [k for k in ("meta", *_ARRAYS) if k not in z.files]
+                if missing:
+                    raise ResultError(f"{p}: not a result of `mslms run` (no {', '.join(missing)} in it)")
+                meta = json.loads(str(z["meta"]))
+                arrays = {k: z[k] for k in _ARRAYS}
+        except ResultError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, json.JSONDecodeError) as exc:
+            raise ResultError(
+                f"{p}: unreadable result file ({_reason(exc)}); rerun `mslms run` to write it again"
+            ) from None
+        try:
+            if meta.get("drive_limits") is not None:
+                meta["drive_limits"] = tuple(meta["drive_limits"])
+            meta["lines"] = [tuple(x) for x in meta["lines"]]
+            meta["scene"] = _saved_scene(meta["scene"], p)
+            result = cls(**meta, **arrays)
+        except SceneError as exc:
+            raise ResultError(f"{p}: the scene saved in it is not valid ({exc})") from None
+        except (KeyError, TypeError, AttributeError, ValueError) as exc:
+            raise ResultError(f"{p}: not a result of `mslms run` (its metadata: {_reason(exc)})") from None
+        result._check_consistent(p)
+        return result
+
+    def _check_consistent(self, where: Path) -> None:
+        """The records agree with each other and with the metadata (a tampered or mixed file fails here)."""
+        n = self.error.shape[0] if self.error.ndim == 2 else -1
+        want = {
+            "error": (n, len(self.error_names)),
+            "drive": (n, len(self.actuator_names)),
+            "reference": (n, len(self.reference_labels)),
+            "excitation_n": (n,),
+            "shaft_hz": (n,),
+        }
+        for k, shape in want.items():
+            if getattr(self, k).shape != shape:
+                raise ResultError(
+                    f"{where}: {k} has shape {getattr(self, k).shape}, expected {shape} from the metadata"
+                )
+        if not 0 < self.n_off <= n or self.monitor.shape[1:] != (len(self.monitor_names),):
+            raise ResultError(f"{where}: n_off = {self.n_off} or the monitor record does not fit {n} samples")
+
+
+class ResultError(ValueError):
+    """A result file that cannot be read back (the message is one line naming the file)."""
+
+
+def _reason(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 def _saved_scene(data: dict, where: Path) -> Scene:
