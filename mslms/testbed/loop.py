@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from ..plant import MujocoPlant
+from .faults import LoopFaults, actuator_value_py, sensor_faults_py
 from .scene import ENGINES
 
 
@@ -60,6 +61,8 @@ class ClosedLoop:
         First-order low-pass on the error sensors at the physics rate; 0 = off.
     seed : int
         Seeds the sensor noise.
+    faults : LoopFaults, optional
+        Sensor and actuator faults (:mod:`.faults`), at global ticks (counted from :meth:`reset`).
     engine : {"compiled", "python"}
         ``compiled`` (the default) runs the ticks in :mod:`~mslms.testbed.loop_kernel` (``mj_step`` from
         numba, the GIL released); ``python`` is the reference loop it is tested against bit for bit.  A
@@ -75,6 +78,7 @@ class ClosedLoop:
         antialias_hz: float = 0.0,
         seed: int = 0,
         engine: str = "compiled",
+        faults: LoopFaults | None = None,
     ):
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
@@ -86,6 +90,8 @@ class ClosedLoop:
         self.antialias_hz = float(antialias_hz)
         self._aa = 1.0 - np.exp(-2.0 * np.pi * antialias_hz * plant.dt) if antialias_hz > 0 else 0.0
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+        self.faults = faults if faults is not None else LoopFaults()
+        self._fault_rng = np.random.default_rng(np.random.SeedSequence([seed, 13]))  # noise-burst faults
         self.reset()
 
     @property
@@ -120,6 +126,7 @@ class ClosedLoop:
         self._filtered = np.zeros(self.plant.n_err)
         self._e = np.empty(self.plant.n_err)
         self._tick = 0
+        self.faults.reset()
         ch = self.plant.channels
         self._idx = tuple(_as_index(ix) for ix in (ch.actuators, ch.excitation, ch.error, ch.monitor))
 
@@ -185,7 +192,8 @@ class ClosedLoop:
             size = np.size(controller.weights)
         W = np.empty((n_w, size))
         noise = self._rng.standard_normal((n, p.n_err)) * self.noise_rms if self.noise_rms > 0 else None
-        return drives, first, P, W, noise
+        fnoise = self._fault_rng.standard_normal((n, p.n_err)) if self.faults.has_noise else np.zeros((0, p.n_err))
+        return drives, first, P, W, noise, fnoise
 
     def _finish(self, n, drives, E, P, W, t0, weights_every, weights_origin) -> LoopRecord:
         ch = self.plant.channels
@@ -208,9 +216,10 @@ class ClosedLoop:
         p = self.plant
         ch = p.channels
         t0 = self._tick
-        drives, first, P, W, noise = self._buffers(n, record_divider, w_every, w_origin, controller)
+        drives, first, P, W, noise, fnoise = self._buffers(n, record_divider, w_every, w_origin, controller)
         L, M = p.n_err, p.n_act
         E = np.empty((n, L))
+        lf = self.faults
         empty2 = _EMPTY2
         if controller is not None:
             _fn, ib, fb = controller.tick_kernel()
@@ -251,6 +260,13 @@ class ClosedLoop:
             W,
             w_every if W.shape[0] else 0,
             w_origin,
+            lf.sf,
+            lf.sv,
+            lf.shold,
+            fnoise,
+            lf.af,
+            lf.av,
+            lf.ahold,
         )
         assert nw == W.shape[0]
         if on_block is not None:
@@ -275,8 +291,11 @@ class ClosedLoop:
         div, D = self.divider, self.delay
         L, M = p.n_err, p.n_act
         t0 = self._tick
-        drives, first, P, W, noise = self._buffers(n, record_divider, w_every, w_origin, controller)
+        drives, first, P, W, noise, fnoise = self._buffers(n, record_divider, w_every, w_origin, controller)
         E = np.empty((n, L))
+        lf = self.faults
+        sensor_faulty, act_faulty = lf.sf.shape[0] > 0, lf.af.shape[0] > 0
+        act_idx = self._idx[0]
         aa, filt = self._aa, self._filtered
         tmp = np.empty(L)
         if excitation is not None and excitation.shape[1] == 1:
@@ -291,7 +310,12 @@ class ClosedLoop:
         j = 0
         nw = 0
         for k in range(n):
-            ctrl[act] = drives[k]
+            tick = t0 + k
+            if act_faulty:
+                for a in range(M):
+                    ctrl[act_idx[a]] = actuator_value_py(lf, tick, a, drives[k, a])
+            else:
+                ctrl[act] = drives[k]
             if excitation is not None:
                 for _ in range(div):
                     ctrl[exc] = excitation[j]
@@ -312,6 +336,8 @@ class ClosedLoop:
             if noise is not None:
                 e += noise[k]
             E[k] = e
+            if sensor_faulty:
+                sensor_faults_py(lf, fnoise, k, tick, e)
             if kernel is not None:
                 fn(ib, fb, e, reference[k], drives[k + D + 1])
             elif controller is not None:

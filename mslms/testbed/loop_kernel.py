@@ -20,6 +20,7 @@ import functools
 from pathlib import Path
 
 import mujoco
+import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
@@ -27,6 +28,63 @@ from numba.extending import intrinsic
 from ..control import kernels as K
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
+# fault kinds (mslms.testbed.faults): what the controller's sample becomes, what the stack receives
+S_DROPOUT, S_NAN, S_STUCK, S_NOISE, S_GAIN = 0, 1, 2, 3, 4
+A_DEAD, A_STUCK, A_GAIN, A_SIGN = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _active(f, i, tick) -> bool:
+    return tick >= f[i, 2] and (f[i, 3] < 0 or tick < f[i, 3])
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def sensor_faults(sf, sv, shold, fnoise, k, tick, e):
+    """Apply the sensor faults active at global tick ``tick`` to the sample ``e`` (L,), in place.
+
+    ``sf`` (n_f, 4) int64 rows [channel, kind, start tick, end tick or -1], ``sv`` (n_f,) values, ``shold``
+    (n_f,) the last healthy sample of each (a stuck sensor repeats it), ``fnoise`` (n, L) unit noise.
+    """
+    for i in range(sf.shape[0]):
+        l = sf[i, 0]
+        kind = sf[i, 1]
+        if not _active(sf, i, tick):
+            if tick < sf[i, 2]:
+                shold[i] = e[l]
+            continue
+        if kind == S_DROPOUT:
+            e[l] = 0.0
+        elif kind == S_NAN:
+            e[l] = np.nan
+        elif kind == S_STUCK:
+            e[l] = shold[i]
+        elif kind == S_NOISE:
+            e[l] += sv[i] * fnoise[k, l]
+        else:
+            e[l] *= sv[i]
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def actuator_value(af, av, ahold, tick, m, v) -> float:
+    """The drive stack ``m`` receives at global tick ``tick`` when commanded ``v`` (the faults on it applied);
+    ``ahold`` keeps the last healthy drive of each fault (a stuck stack holds it)."""
+    for i in range(af.shape[0]):
+        if af[i, 0] != m:
+            continue
+        if not _active(af, i, tick):
+            if tick < af[i, 2]:
+                ahold[i] = v
+            continue
+        kind = af[i, 1]
+        if kind == A_DEAD:
+            v = 0.0
+        elif kind == A_STUCK:
+            v = ahold[i]
+        elif kind == A_GAIN:
+            v *= av[i]
+        else:
+            v = -v
+    return v
 
 
 @functools.cache
@@ -86,6 +144,13 @@ def run_ticks(
     W,
     w_every,
     w_origin,
+    sf,
+    sv,
+    shold,
+    fnoise,
+    af,
+    av,
+    ahold,
 ):
     """Run ``E.shape[0]`` control ticks.
 
@@ -122,6 +187,12 @@ def run_ticks(
     W : ndarray, shape (n_w, n_weights)
         Weight snapshots after each tick whose global index j satisfies (j - w_origin + 1) % w_every == 0
         (``w_every`` 0: none).
+    sf, sv, shold, fnoise : ndarray
+        Sensor faults (see :func:`sensor_faults`): applied to the sample the controller sees; ``E`` keeps
+        the sample as it was measured.
+    af, av, ahold : ndarray
+        Actuator faults (see :func:`actuator_value`): applied to the drive the stacks receive; ``drives``
+        keeps what the controller commanded.
 
     Returns
     -------
@@ -134,11 +205,17 @@ def run_ticks(
     C = exc.shape[0]
     has_exc = excitation.shape[0] > 0
     has_noise = noise.shape[0] > 0
+    has_af = af.shape[0] > 0
     j = 0
     nw = 0
     for k in range(n):
-        for m in range(M):
-            ctrl[act[m]] = drives[k, m]
+        tick = t0 + k
+        if has_af:
+            for m in range(M):
+                ctrl[act[m]] = actuator_value(af, av, ahold, tick, m, drives[k, m])
+        else:
+            for m in range(M):
+                ctrl[act[m]] = drives[k, m]
         for _ in range(div):
             if has_exc:
                 for c in range(C):
@@ -159,6 +236,8 @@ def run_ticks(
                 e[l] += noise[k, l]
         for l in range(L):
             E[k, l] = e[l]
+        if sf.shape[0] > 0:
+            sensor_faults(sf, sv, shold, fnoise, k, tick, e)
         out = drives[k + delay + 1]
         if mode == MODE_CONTROLLER:
             K.update(ib, fb, e, reference[k], out)
@@ -168,11 +247,11 @@ def run_ticks(
         else:
             for m in range(M):
                 out[m] = 0.0
-        if (t0 + k) % record_divider == 0:
+        if tick % record_divider == 0:
             row = (k - first) // record_divider
             for i in range(mon.shape[0]):
                 P[row, i] = sd[mon[i]]
-        if w_every > 0 and (t0 + k - w_origin + 1) % w_every == 0:
+        if w_every > 0 and (tick - w_origin + 1) % w_every == 0:
             wflat = K._sec(ib, fb, K.S_W)
             for i in range(wflat.shape[0]):
                 W[nw, i] = wflat[i]

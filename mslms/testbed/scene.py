@@ -222,6 +222,41 @@ class TransmissibilitySection:
             err("nperseg", self.nperseg, "an integer >= 16")
 
 
+SENSOR_FAULTS = ("dropout", "nan", "stuck", "noise", "gain")  # what happens to the sample the controller sees
+ACTUATOR_FAULTS = ("dead", "stuck", "gain", "sign")  # what happens to the drive the stack receives
+
+
+@dataclass(frozen=True, kw_only=True)
+class Fault:
+    """One injected fault: ``[faults.NAME]`` (see docs/testbed.md).
+
+    ``start_s`` and ``end_s`` count from the start of the excited run (the control-off window's first
+    sample); ``end_s`` 0 lasts to the end.  ``value``: the factor of a ``gain`` fault (sensor or actuator),
+    the rms of a sensor ``noise`` burst (sensor units); unused otherwise.  ``kind = "none"`` disables it.
+    """
+
+    name: str = ""
+    target: str = "sensor"  # "sensor" (one of plant.error_sensors) or "actuator" (one of plant.actuators)
+    channel: str = ""
+    kind: str = "none"
+    start_s: float = 0.0
+    end_s: float = 0.0
+    value: float = 0.0
+
+    def check(self, err):
+        if self.target not in ("sensor", "actuator"):
+            err("target", self.target, "'sensor' or 'actuator'")
+        kinds = SENSOR_FAULTS if self.target == "sensor" else ACTUATOR_FAULTS
+        if self.kind not in ("none", *kinds):
+            err("kind", self.kind, f"one of none, {', '.join(kinds)} (for a {self.target})")
+        if self.start_s < 0:
+            err("start_s", self.start_s, ">= 0")
+        if self.end_s != 0 and self.end_s <= self.start_s:
+            err("end_s", self.end_s, f"0 (to the end) or > start_s = {self.start_s:g}")
+        if self.kind == "noise" and not self.value > 0:
+            err("value", self.value, "> 0 (the noise burst's rms, sensor units)")
+
+
 SECTIONS: dict[str, type] = {
     "sim": SimSection,
     "plant": PlantSection,
@@ -247,6 +282,12 @@ class Scene:
     controller: ControllerSection
     identification: IdentificationSection
     transmissibility: TransmissibilitySection
+    faults: tuple[Fault, ...] = ()
+
+    @property
+    def active_faults(self) -> tuple[Fault, ...]:
+        """The faults with a kind other than ``none``."""
+        return tuple(f for f in self.faults if f.kind != "none")
 
     def model_path(self) -> Path:
         """The model file (:func:`mslms.testbed.resources.find_model`): relative to the scene file's folder,
@@ -265,6 +306,8 @@ class Scene:
                 if not d["tuning"]:
                     del d["tuning"]
             out[s] = d
+        if self.faults:
+            out["faults"] = {f.name: {k: v for k, v in asdict(f).items() if k != "name"} for f in self.faults}
         return out
 
     def with_controller(self, name: str, **params) -> Scene:
@@ -316,10 +359,20 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     data = copy.deepcopy(data)
     for key, value in overrides or []:
         section, _, name = key.partition(".")
-        if not name or section not in (*SECTIONS, "scene"):
+        if not name or section not in (*SECTIONS, "scene", "faults"):
             raise SceneError(
-                f"{where}: override {key!r} must be section.key with section one of {', '.join(('scene', *SECTIONS))}"
+                f"{where}: override {key!r} must be section.key with section one of "
+                f"{', '.join(('scene', *SECTIONS, 'faults'))}"
             )
+        if section == "faults":  # faults.NAME.KEY
+            fault, _, field_ = name.rpartition(".")
+            if not fault or not field_:
+                raise SceneError(f"{where}: override {key!r} must be faults.NAME.KEY")
+            faults = data.setdefault("faults", {})
+            if not isinstance(faults, dict):
+                raise SceneError(f"{where}: [faults] must be a table of fault tables")
+            faults.setdefault(fault, {})[field_] = value
+            continue
         if section == "controller" and name.startswith("tuning."):  # controller.tuning.NAME.KEY
             _, _, rest = name.partition(".")
             algo, _, param = rest.rpartition(".")
@@ -331,9 +384,9 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
             tuning.setdefault(algo, {})[param] = value
             continue
         data.setdefault(section, {})[name] = value
-    unknown = sorted(set(data) - {"scene", *SECTIONS})
+    unknown = sorted(set(data) - {"scene", "faults", *SECTIONS})
     if unknown:
-        raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {', '.join(('scene', *SECTIONS))}")
+        raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {', '.join(('scene', *SECTIONS, 'faults'))}")
     head = data.get("scene", {})
     bad = sorted(set(head) - {"name", "description", "path"})
     if bad:
@@ -345,12 +398,36 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     for name, cls in SECTIONS.items():
         sections[name] = _section(cls, name, data.get(name, {}), where)
     _check_controller(sections["controller"], where)
+    faults = _faults(data.get("faults", {}), sections["plant"], where)
     return Scene(
         name=str(head.get("name", Path(where).stem)),
         description=str(head.get("description", "")),
         path=origin or (where if where != "<scene>" else ""),
+        faults=faults,
         **sections,
     )
+
+
+def _faults(raw, plant: PlantSection, where: str) -> tuple[Fault, ...]:
+    """``[faults.NAME]`` tables, each checked, its channel one of the plant's error sensors or actuators."""
+    if not isinstance(raw, dict):
+        raise SceneError(f"{where}: [faults] must be a table of fault tables ([faults.NAME]), got {raw!r}")
+    out = []
+    for name, table in raw.items():
+        if not isinstance(table, dict):
+            raise SceneError(f"{where}: faults.{name} must be a table (target, channel, kind, start_s, ...)")
+        if "name" in table:
+            raise SceneError(f"{where}: unknown key faults.{name}.name; the table's own name is the fault's name")
+        f = _section(Fault, f"faults.{name}", table, where)
+        f = Fault(**{**asdict(f), "name": name})
+        valid = plant.error_sensors if f.target == "sensor" else plant.actuators
+        if f.channel not in valid:
+            raise SceneError(
+                f"{where}: faults.{name}.channel = {f.channel!r} is invalid; must be one of the plant's "
+                f"{'error_sensors' if f.target == 'sensor' else 'actuators'}: {', '.join(valid)}"
+            )
+        out.append(f)
+    return tuple(out)
 
 
 def _section(cls, name: str, raw: dict, where: str):

@@ -23,6 +23,7 @@ from ..control import Decentralized, controller_needs, get_controller, make_cont
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
 from . import records
+from .faults import LoopFaults
 from .identify import PathIdentification, identify_control_path, linearization_check
 from .loop import ClosedLoop
 from .records import RunRecords
@@ -76,8 +77,10 @@ class Testbed:
             plant.settle(self.scene.sim.settle_s)
         return plant
 
-    def loop(self, plant: MujocoPlant) -> ClosedLoop:
-        """The scene's closed loop (divider, delay, sensor noise, anti-alias filter) around ``plant``."""
+    def loop(self, plant: MujocoPlant, faults: bool = False) -> ClosedLoop:
+        """The scene's closed loop (divider, delay, sensor noise, anti-alias filter) around ``plant``; with
+        ``faults`` the scene's injected faults too (a run has them; identification, design and the
+        transmissibility measure the healthy plant)."""
         s = self.scene
         return ClosedLoop(
             plant,
@@ -87,6 +90,11 @@ class Testbed:
             antialias_hz=s.sensing.antialias_hz,
             seed=s.sim.seed,
             engine=s.sim.engine,
+            faults=LoopFaults.from_faults(
+                s.active_faults, plant.error_names, plant.actuator_names, 1.0 / (plant.dt * s.sim.control_divider)
+            )
+            if faults
+            else None,
         )
 
     def excitation(self, physics_hz: float, seed: int | None = None) -> GearMeshGenerator:
@@ -235,7 +243,7 @@ class Testbed:
         physics_hz = 1.0 / plant.dt
         div = s.control_divider
         control_hz = physics_hz / div
-        loop = self.loop(plant)
+        loop = self.loop(plant, faults=True)
         n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
         if n_off < 2 or n_on < 2:
             raise SceneError(

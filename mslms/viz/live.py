@@ -169,7 +169,7 @@ class LiveSim:
         self.testbed = Testbed(scene, identification)
         self.plant = self.testbed.plant()
         self.model = self.plant.model
-        self.loop = self.testbed.loop(self.plant)
+        self.loop = self.testbed.loop(self.plant, faults=True)
         self.shadow = None
         if shadow:
             self.shadow_plant = self.testbed.plant()
