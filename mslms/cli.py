@@ -27,10 +27,13 @@ def parse_override(text: str) -> tuple[str, object]:
     key = key.strip()
     if not sep or not key:
         raise UsageError(f"--set expects key=value, got {text!r}")
+    raw = raw.strip()
+    if raw.lstrip("+-") in ("nan", "inf"):  # TOML reads these as floats; a scene value is never one: the word
+        return key, raw
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
-        value = raw.strip()
+        value = raw
     return key, value
 
 
@@ -254,6 +257,33 @@ def _cmd_view(args) -> int:
         raise UsageError(str(exc)) from None
 
 
+def _cmd_sweep(args) -> int:
+    from .study.runner import run_sweep
+
+    res = run_sweep(
+        args.scene,
+        grids=args.grid,
+        randoms=args.random,
+        samples=args.samples,
+        seed=args.seed,
+        controllers=args.controllers,
+        fixed=[parse_override(s) for s in args.set],
+        out=args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        figures=not args.no_figures,
+    )
+    print(res.table)
+    c = res.counts
+    print(
+        f"\n{res.n_points} points ({res.n_resumed} done before, {res.n_run} run): {c['ok']} ok, "
+        f"{c['diverged']} diverged, {c['failed']} failed; {res.wall_s:.1f} s"
+    )
+    print(f"wrote {res.out / 'sweep.csv'}, {res.out / 'sweep.json'} and {len(res.figures)} figure(s) in {res.out}")
+    return EXIT_DIVERGED if args.strict and res.n_bad else 0
+
+
 def _cmd_list(args) -> int:
     import tomllib
 
@@ -351,6 +381,30 @@ def build_parser() -> argparse.ArgumentParser:
         "--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a scene value (repeatable)"
     )
     pv.set_defaults(func=_cmd_view)
+    pw = sub.add_parser("sweep", help="parameter sweep or Monte Carlo study of a scene, each point a run, on Dask")
+    pw.add_argument("scene")
+    pw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=V1,V2,...",
+        help="one axis of the cartesian product (or SECTION.KEY=linspace(A,B,N)); repeatable",
+    )
+    pw.add_argument(
+        "--random",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=DIST",
+        help="a random parameter: uniform(A,B), loguniform(A,B), normal(MU,SIGMA) or randint(A,B); repeatable",
+    )
+    pw.add_argument("--samples", type=int, help="number of random draws (with --random)")
+    pw.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
+    pw.add_argument("--controllers", help="run every point once per controller, e.g. off,fxlms,mpsm-lms")
+    where = pw.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local worker processes (default: the number of CPUs)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="use a running Dask scheduler instead")
+    _common(pw, "results/sweep")
+    pw.set_defaults(func=_cmd_sweep)
     pl = sub.add_parser("list", help="list scenes, models and controllers (with their parameters)")
     pl.set_defaults(func=_cmd_list)
     return p

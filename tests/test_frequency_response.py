@@ -95,3 +95,16 @@ def test_transmissibility_reports_the_method_and_the_linearisation(bench):
 def test_bad_method_in_a_scene_names_the_key():
     with pytest.raises(SceneError, match=r"transmissibility\.method = 'fft' is invalid; must be 'h1' or 'linear'"):
         load_scene(BENCH, [("transmissibility.method", "fft")])
+
+
+@pytest.mark.parametrize(("mass_scale", "stiffness_scale"), [(2.0, 1.0), (1.0, 2.0), (0.5, 1.5)])
+def test_mass_and_stiffness_scales_move_the_bench_resonance_as_the_closed_form_says(bench, mass_scale, stiffness_scale):
+    """fn = sqrt(k / m) / 2π: the scales change the dynamics, not only the fields (a changed mass needs the
+    model's derived constants recomputed)."""
+    _, mass, k, c, dt = bench
+    over = [("sim.settle_s", 0.1), ("plant.mass_scale", mass_scale), ("plant.stiffness_scale", stiffness_scale)]
+    tb = Testbed(load_scene(BENCH, over).with_controller("off"))
+    m2, k2 = mass * mass_scale, k * stiffness_scale
+    f = np.geomspace(20.0, 500.0, 25)
+    lin = linear_frf(tb, f)["mesh->foot_force:z"]
+    assert np.max(np.abs(_db(lin, sdof_force_transmissibility_semi_implicit(f, m2, k2, c, dt)))) < 1e-3

@@ -94,6 +94,8 @@ class MujocoPlant:
             m.tendon_stiffness[:] *= stiffness_scale
             m.jnt_stiffness[:] *= stiffness_scale
         self.data = mujoco.MjData(m)
+        if mass_scale != 1.0:  # the mass matrix comes from constants derived at compile time: derive them again
+            mujoco.mj_setConst(m, self.data)
         self.actuator_names = list(actuators)
         self.error_names = list(error_sensors)
         self.monitor_names = list(monitor_sensors)
