@@ -21,6 +21,13 @@ class UsageError(ValueError):
     """A user-facing input error (reported in one line, exit code 2)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in the package's form: one line on stderr, exit code 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"mslms: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def parse_override(text: str) -> tuple[str, object]:
     """``key=value`` with a TOML value (``mu=0.02``, ``filtered=true``, ``name="x"``); bare words are strings."""
     key, sep, raw = text.partition("=")
@@ -66,14 +73,20 @@ def _scene(args, controller: str | None = None):
 
     overrides = [parse_override(s) for s in args.set]
     if controller is None:
-        return load_scene(args.scene, overrides)
+        scene = load_scene(args.scene, overrides)
+    else:
 
-    def own(key: str) -> bool:
-        section, _, name = key.partition(".")
-        return section == "controller" and name not in _CONTROLLER_SECTION_KEYS and "." not in name
+        def own(key: str) -> bool:
+            section, _, name = key.partition(".")
+            return section == "controller" and name not in _CONTROLLER_SECTION_KEYS and "." not in name
 
-    scene = load_scene(args.scene, [(k, v) for k, v in overrides if not own(k)])
-    return scene.with_controller(controller, **{k.partition(".")[2]: v for k, v in overrides if own(k)})
+        scene = load_scene(args.scene, [(k, v) for k, v in overrides if not own(k)])
+        scene = scene.with_controller(controller, **{k.partition(".")[2]: v for k, v in overrides if own(k)})
+    if getattr(args, "out", None) is not None:  # before any work: another scene's results are not mixed in
+        from .core.atomic import check_output_scene
+
+        check_output_scene(args.out, scene.name, getattr(args, "overwrite", False))
+    return scene
 
 
 def _finish(summary: dict, args) -> int:
@@ -90,8 +103,8 @@ def _cmd_run(args) -> int:
     scene = _scene(args, args.controller)
     result = Testbed(scene).run(progress=not args.no_progress)
     out = Path(args.out)
+    summary = summarize(result)  # first: a run whose metrics cannot be computed writes nothing
     result.save(out)
-    summary = summarize(result)
     write_json(out / "summary.json", summary)
     figures = []
     if not args.no_figures:
@@ -131,7 +144,7 @@ def _cmd_transmissibility(args) -> int:
     from .testbed.transmissibility import transmissibility
 
     scene = _scene(args, args.controller)
-    data = transmissibility(scene, args.controller)
+    data = transmissibility(scene, args.controller, args.method)
     out = Path(args.out)
     write_json(out / "transmissibility.json", data)
     figures = []
@@ -144,11 +157,21 @@ def _cmd_transmissibility(args) -> int:
         f"{scene.name}: transmissibility, controller {data['controller']}"
         + ("  ** DIVERGED" if data["diverged"] else "")
     )
-    print(f"{'path':<32}{'unit':<18}{'peak passive':>14}{'at Hz':>9}")
+    method = data["method"]
+    head = "" if method == "linear" else f"{method} vs linear, worst"
+    print(f"{'path':<32}{'unit':<18}{'peak passive':>14}{'at Hz':>9}{head:>28}")
     for label, p in data["paths"].items():
         mag = np.asarray(p["passive"])
         k = int(np.argmax(mag))
-        print(f"{label:<32}{p['unit']:<18}{20 * np.log10(mag[k]):>11.1f} dB{f[k]:>9.1f}")
+        worst = p["passive_vs_linear_worst_db"]
+        cmp_ = (
+            ""
+            if method == "linear" or worst is None
+            else f"{worst:+.2f} dB at {p['passive_vs_linear_worst_hz']:.1f} Hz"
+        )
+        print(f"{label:<32}{p['unit']:<18}{20 * np.log10(mag[k]):>11.1f} dB{f[k]:>9.1f}{cmp_:>28}")
+    if method != "linear":
+        print(f"(worst difference from the linearisation where {data['passive_vs_linear_band']})")
     print(f"\nwrote {out / 'transmissibility.json'} and {len(figures)} figure(s) in {out}")
     return EXIT_DIVERGED if args.strict and data["diverged"] else 0
 
@@ -319,10 +342,13 @@ def _common(p, default_out: str) -> None:
     p.add_argument("--strict", action="store_true", help="exit with code 3 when a controller diverged")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--overwrite", action="store_true", help="write into an --out folder that holds another scene's results"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mslms", description="Multispectral LMS active vibration control testbed")
+    p = _Parser(prog="mslms", description="Multispectral LMS active vibration control testbed")
     sub = p.add_subparsers(dest="command", required=True)
     pp = sub.add_parser("paper", help="reproduce the paper's signal-level cases (tones, AM, FM)")
     pp.add_argument("--out", default="results/paper", help="output folder (default: results/paper)")
@@ -353,6 +379,12 @@ def build_parser() -> argparse.ArgumentParser:
     pt = sub.add_parser("transmissibility", help="H1 transmissibility, passive and controlled")
     pt.add_argument("scene")
     pt.add_argument("--controller", help="controller for the controlled curve (default: the scene's; off = passive)")
+    pt.add_argument(
+        "--method",
+        choices=("h1", "linear", "sine"),
+        help="passive curves: h1 (broadband estimate), linear (the linearisation's exact response) or sine "
+        "(stepped sine through the simulation); default: the scene's transmissibility.method",
+    )
     _common(pt, "results/transmissibility")
     pt.set_defaults(func=_cmd_transmissibility)
     pi = sub.add_parser("identify", help="identify the control path; check the MuJoCo linearisation")

@@ -21,7 +21,7 @@ from mslms.testbed.scene import SceneError, load_scene
 from mslms.testbed.testbed import Testbed
 
 REPO = Path(__file__).resolve().parents[1]
-SHORT = [("sim.off_s", 0.05), ("sim.on_s", 0.1), ("sim.settle_s", 0.05), ("identification.duration_s", 0.3)]
+SHORT = [("sim.off_s", 0.08), ("sim.on_s", 0.1), ("sim.settle_s", 0.05), ("identification.duration_s", 0.3)]
 FEATURES = [("sensing.noise_rms", 0.05), ("sensing.antialias_hz", 3000.0)]
 FIELDS = ("error", "drive", "computed", "monitor", "weights", "weight_index")
 

@@ -20,7 +20,7 @@ from mslms.testbed.testbed import Testbed
 REPO = Path(__file__).resolve().parents[1]
 BENCH = REPO / "scenes" / "bench_strut.toml"
 GEARBOX = REPO / "scenes" / "gearbox_mesh.toml"
-SHORT = [("sim.off_s", 0.05), ("sim.on_s", 0.1), ("sim.settle_s", 0.05), ("identification.duration_s", 0.3)]
+SHORT = [("sim.off_s", 0.08), ("sim.on_s", 0.1), ("sim.settle_s", 0.05), ("identification.duration_s", 0.3)]
 
 
 def _fault(name, **kw):

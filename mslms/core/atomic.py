@@ -57,3 +57,56 @@ def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {p}: {probe} is not writable")
     return p
+
+
+#: the files a command of this package writes that say which scene they are of
+RESULT_FILES = (
+    "scene.json",
+    "summary.json",
+    "compare.json",
+    "transmissibility.json",
+    "identification.json",
+    "design.json",
+)
+
+
+def results_scene(path: str | os.PathLike) -> tuple[str, str] | None:
+    """(file, scene name) of the first result file in folder ``path`` that names its scene; None when the
+    folder holds none.  A result file that cannot be read gives its file and ``"?"``."""
+    p = Path(path)
+    if not p.is_dir():
+        return None
+    for name in RESULT_FILES:
+        f = p / name
+        if not f.is_file():
+            continue
+        try:
+            data = json.loads(f.read_text())
+            head = data.get("scene") if isinstance(data, dict) else None
+            scene = head.get("name") if isinstance(head, dict) else head
+        except (OSError, ValueError, UnicodeDecodeError):
+            return name, "?"
+        if isinstance(scene, str):
+            return name, scene
+        return name, "?"
+    return None
+
+
+def check_output_scene(path: str | os.PathLike, scene: str, overwrite: bool = False, option: str = "--out") -> None:
+    """Refuse (before any work) to write the results of scene ``scene`` into a folder that holds another
+    scene's results (or result files it cannot read), unless ``overwrite``: a rerun of the same scene
+    replaces its own files, another scene's are never mixed in silently.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``option``, the folder, the file and the two scenes.
+    """
+    found = results_scene(path)
+    if found is None or overwrite or found[1] == scene:
+        return
+    file, other = found
+    what = f"the results of scene {other!r}" if other != "?" else "a result file that cannot be read"
+    raise ValueError(
+        f"{option} {path}: holds {what} ({file}), not of {scene!r}; name another folder or add --overwrite"
+    )

@@ -42,8 +42,8 @@ _IDENTS: OrderedDict[str, object] = OrderedDict()
 #: the warm-up scene: the shipped bench, a few samples long, a tiny identification
 _WARM_UP = [
     ("sim.settle_s", 0.001),
-    ("sim.off_s", 0.002),
-    ("sim.on_s", 0.002),
+    ("sim.off_s", 0.08),  # two shaft revolutions of the bench: the shortest windows a run measures
+    ("sim.on_s", 0.08),
     ("identification.duration_s", 0.02),
     ("identification.fir_taps", 4),
 ]

@@ -388,6 +388,8 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     if unknown:
         raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {', '.join(('scene', *SECTIONS, 'faults'))}")
     head = data.get("scene", {})
+    if not isinstance(head, dict):
+        raise SceneError(f"{where}: [scene] must be a table (name, description), got {head!r}")
     bad = sorted(set(head) - {"name", "description", "path"})
     if bad:
         raise SceneError(f"{where}: unknown key scene.{bad[0]}; valid: name, description, path")

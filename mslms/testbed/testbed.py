@@ -10,6 +10,7 @@ meet only in :class:`~mslms.testbed.loop.ClosedLoop`.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import sys
@@ -250,6 +251,7 @@ class Testbed:
                 f"{self.scene.path or self.scene.name}: sim.off_s = {s.off_s:g} and sim.on_s = "
                 f"{s.on_s:g} must each span at least 2 control samples (1 / {control_hz:g} Hz each)"
             )
+        self._check_windows(n_off, n_on, control_hz)
         _check_memory(self.scene, plant, self.n_refs, n_off + n_on)
         ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
         gen = self.excitation(physics_hz)
@@ -319,6 +321,21 @@ class Testbed:
             wall_s=time.perf_counter() - t_wall,
             loop_wall_s=loop_wall_s,
         )
+
+    def _check_windows(self, n_off: int, n_on: int, control_hz: float) -> None:
+        """Before anything runs: the attenuation windows (half the shorter of the two windows, see
+        :func:`~mslms.testbed.evaluate.steady_windows`) must hold a whole shaft revolution."""
+        x, s = self.scene.excitation, self.scene.sim
+        slowest = min(x.shaft_hz, x.end_shaft_hz) if x.speed == "ramp" else x.shaft_hz
+        need = math.ceil(control_hz / slowest)  # samples per revolution at the slowest nominal speed
+        if min(n_off // 2, n_on // 2) < need:
+            which = "sim.off_s" if n_off <= n_on else "sim.on_s"
+            raise SceneError(
+                f"{self.scene.path or self.scene.name}: {which} = {getattr(s, which[4:]):g} s is too short: "
+                f"attenuation is measured over whole shaft revolutions in the last half of each window, so "
+                f"sim.off_s and sim.on_s must each be at least 2 revolutions ({2 * need / control_hz:.3g} s at "
+                f"{slowest:g} Hz shaft speed)"
+            )
 
     def _chunk(self, loop, gen, rec, k0, m, ctrl, record_divider, prog, every, origin) -> None:
         """Ticks k0 .. k0 + m: generate their excitation and references, run them, record."""
