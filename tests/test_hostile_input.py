@@ -13,6 +13,7 @@ are drawn small, absurd (refused before the run) or invalid, never "long but leg
 from __future__ import annotations
 
 import dataclasses
+import os
 import tomllib
 from pathlib import Path
 
@@ -133,6 +134,15 @@ def mutated_scene(draw) -> str:
     return _toml(data)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _in_a_scratch_folder(tmp_path_factory):
+    """MuJoCo writes MUJOCO_LOG.TXT into the working folder when a hostile case makes it warn."""
+    here = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("cwd"))
+    yield
+    os.chdir(here)
+
+
 def _main(args) -> int:
     try:
         return main(args)
@@ -189,7 +199,16 @@ def test_mutated_scene_files_exit_0_2_or_3_without_a_traceback(tmp_path_factory,
 
 @pytest.mark.parametrize(
     "arg",
-    ["sim.on_s=1e9", "sim.on_s=nan", 'plant.model="nowhere.xml"', "controller.name=ÿ", "sim=1", "=1", "sim.on_s"],
+    [
+        "sim.on_s=1e9",
+        "sim.on_s=nan",
+        "excitation.harmonic_amplitudes_n=[1e300, 1]",
+        'plant.model="nowhere.xml"',
+        "controller.name=ÿ",
+        "sim=1",
+        "=1",
+        "sim.on_s",
+    ],
 )
 def test_known_hostile_overrides(tmp_path, capsys, arg):
     out = tmp_path / "o"

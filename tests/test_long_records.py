@@ -174,6 +174,7 @@ def test_an_interrupted_run_leaves_no_scratch_files(bench, monkeypatch):
         made.append(self.path)
 
     monkeypatch.setattr(records._Scratch, "__init__", spy)
+
     def interrupt(*args, **kw):
         raise KeyboardInterrupt
 

@@ -18,6 +18,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from ..control import Decentralized, controller_needs, get_controller, make_controller
@@ -354,6 +355,7 @@ class Testbed:
         )
         if reference is None:
             reference = self.references(block.shaft_angle_rad)
+        _check_physics(loop.plant, k0, m, loop.control_hz)
         rec.add(k0, seg, reference, at_ticks(block.force_n, div), at_ticks(block.shaft_hz, div))
 
     def _warn_fixed_lines(self) -> None:
@@ -373,6 +375,32 @@ class Testbed:
         if any(n != "off" for n in names):
             self.identification  # noqa: B018  (one path model for all)
         return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
+
+
+class SimulationError(ValueError):
+    """The physics itself failed (MuJoCo found a non-finite acceleration and reset the state)."""
+
+
+_BAD_STATE = {
+    mujoco.mjtWarning.mjWARN_BADQACC: "a non-finite or huge acceleration at DOF",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "a non-finite or huge velocity at DOF",
+    mujoco.mjtWarning.mjWARN_BADQPOS: "a non-finite or huge position at DOF",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "a non-finite or huge input at actuator",
+}
+
+
+def _check_physics(plant: MujocoPlant, k0: int, m: int, control_hz: float) -> None:
+    """After ticks k0 .. k0 + m: MuJoCo zeroes a non-finite or huge input, and resets the state on a
+    non-finite or huge position, velocity or acceleration, and only warns; a run that went on from there would
+    record nonsense, so it stops with one line."""
+    for kind, what in _BAD_STATE.items():
+        w = plant.data.warning[kind]
+        if w.number > 0:
+            raise SimulationError(
+                f"the MuJoCo simulation became unstable between t = {k0 / control_hz:.4g} s and "
+                f"{(k0 + m) / control_hz:.4g} s ({what} {w.lastinfo}): the scene drives the model out of its "
+                "range (excitation amplitudes, drive limits, mass or stiffness scales)"
+            )
 
 
 def _physical_memory_bytes() -> int:
