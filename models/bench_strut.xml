@@ -29,8 +29,10 @@
        implicitfast: tendon damping and actuator velocity terms integrated implicitly (stable at this dt).
        gravity 9.81 m/s^2 (standard), on: the strut carries a settled preload. -->
   <option timestep="5e-5" integrator="implicitfast" gravity="0 0 -9.81">
-    <!-- no contacts in this model (nothing touches); skipping collision keeps mj_step cheap -->
-    <flag contact="disable"/>
+    <!-- no contacts in this model (nothing touches): skip collision detection; and no constraint of any
+         kind (nefc = 0 on every step): skip the constraint pipeline too, the same trajectory to the bit
+         (docs/models.md, "Cost") -->
+    <flag contact="disable" constraint="disable"/>
   </option>
 
   <default>

@@ -44,8 +44,11 @@
        actuator velocity terms implicit, stable for the stiff damped struts (highest mode ~0.5 kHz,
        omega dt ~ 0.16 << 2); gravity 9.81 m/s^2 (standard), on -->
   <option timestep="5e-5" integrator="implicitfast" gravity="0 0 -9.81">
-    <!-- nothing is meant to touch: skip collision detection (keeps mj_step cheap) -->
-    <flag contact="disable"/>
+    <!-- nothing is meant to touch: skip collision detection; and the model has no constraint of any kind
+         (no contacts, equalities, joint or tendon limits, friction loss: nefc = 0 on every step), so the
+         constraint pipeline is skipped too: the same trajectory to the bit, 0.3 us less per mj_step
+         (docs/models.md, "Cost") -->
+    <flag contact="disable" constraint="disable"/>
   </option>
 
   <default>

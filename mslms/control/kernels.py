@@ -654,23 +654,220 @@ def path_step(fir, yh, y, d, e_out):
     _path(fir, yh, y.reshape((1, y.shape[0])), d.reshape((1, d.shape[0])), e_out.reshape((1, e_out.shape[0])), 0)
 
 
+@_inline
+def _record(wflat, w_out, nrec):
+    for i in range(wflat.shape[0]):
+        w_out[nrec, i] = wflat[i]
+
+
+@_inline
+def _run_siso(cfg, ib, st, io, record_every, nxt, ff, filt, lim, leak):
+    """The block loop of a SISO pure feedforward (lms, nlms, fxlms, sm-lms1 with M = R = L = 1), specialised:
+    the arithmetic of ``_output`` / ``_path`` / ``_adapt`` in the same order, so the same bits.
+
+    ``ff`` (rule), ``filt`` (filtered-x), ``lim`` (output limits) and ``leak`` (keep != 1) are constants
+    where the caller passes literals, so the compiler drops the code of the modes that are off.  The
+    drive and the error of a sample stay in registers (the chain weights -> drive -> error -> weights passes
+    through memory only at the weights), and so do the parameters and the watchdog's state (fast mean
+    square, reference level, window count, sample count) for the whole block.  Identities used, bit for
+    bit: ``yff + yfb`` is ``yff`` (``yfb`` is always 0.0 without a feedback law, and a sum started at 0.0 is
+    never -0.0, so adding 0.0 returns it unchanged, NaN included); ``keep * w`` is ``w`` and ``fir * y``
+    is ``y`` where ``keep``, ``fir`` are 1.0; ``sat`` is always 0.0 without limits.
+
+    Every watchdog check is the general one on the same value at the same point of the sample.  A check
+    that fails ends this loop after that sample, with the state the general code leaves there (the
+    divergence's index and reason included); a non-finite reference ends it before its sample.  The
+    caller's general loop runs the rest of the block.
+
+    Returns (first sample not run, next sample to record, weight rows written).
+    """
+    r, d, fir, yh, y_out, e_out, w_out, wflat = io
+    _, _, T, _, Ls, H, _, _, _, _, _, _ = cfg
+    par, w, rbuf, xf, sp = st.par, st.w, st.rbuf, st.xf, st.sp
+    y, yff, sat, eprev = st.y, st.yff, st.sat, st.eprev
+    mu, alpha, delta = par[P_MU], par[P_ALPHA], par[P_DELTA]
+    keep = 1.0 - mu * par[P_LEAK]
+    lo, hi, drvlim, wlim = par[P_LO], par[P_HI], par[P_DRVLIM], par[P_WLIM]
+    fastc, growth2 = par[P_FASTC], par[P_GROWTH2]
+    msf, msref = par[P_MSF], par[P_MSREF]
+    k, nref, nrefmax = ib[I_K], ib[I_NREF], ib[I_NREFMAX]
+    nh = yh.shape[1]
+    ident = nh == 1 and fir[0, 0, 0] == 1.0  # the identity path, e = d + y
+    nrec = 0
+    n = r.shape[0]
+    t = 0
+    while t < n:
+        if not np.isfinite(r[t, 0]):
+            break  # nothing of this sample done yet: the general loop runs it (divergence 6)
+        why = 0
+        # ---- output (``_output``) ----
+        for i in range(H - 1, 0, -1):
+            rbuf[0, i] = rbuf[0, i - 1]
+        rbuf[0, 0] = r[t, 0]
+        if filt:
+            for j in range(T - 1, 0, -1):
+                xf[0, 0, 0, j] = xf[0, 0, 0, j - 1]
+            xf[0, 0, 0, 0] = _dot4(sp, 0, 0, rbuf, 0, Ls)
+        acc = 0.0
+        for j in range(T):
+            acc += w[0, 0, j] * rbuf[0, j]
+        yff[0] = acc
+        v = acc  # + yfb = + 0.0: the same bits (see above)
+        if lim:
+            sat[0] = 0.0
+            if v > hi:
+                v = hi
+                sat[0] = 1.0
+            elif v < lo:
+                v = lo
+                sat[0] = 1.0
+        if abs(v) <= drvlim:  # not NaN
+            y[0] = v
+        else:
+            why = 5
+            v = 0.0
+        y_out[t, 0] = v
+        # ---- the path (``_path``): e = ((d + h0 y_t) + h1 y_{t-1}) + ... ----
+        for i in range(nh - 1, 0, -1):
+            yh[0, i] = yh[0, i - 1]
+        yh[0, 0] = v
+        if ident:
+            e = d[t, 0] + v
+        else:
+            e = d[t, 0] + fir[0, 0, 0] * v
+            for i in range(1, nh):
+                e += fir[0, 0, i] * yh[0, i]
+        e_out[t, 0] = e
+        # ---- adaptation (``_adapt_live``) ----
+        if why == 0 and not np.isfinite(e):
+            why = 1
+        if why == 0:
+            ms = 0.0
+            ms += e * e
+            ms /= 1
+            msf += fastc * (ms - msf)
+            if nref < nrefmax:
+                if ms > 0.0:
+                    nref += 1
+                    if msf > msref:
+                        msref = msf
+            elif msf > growth2 * msref:
+                why = 4
+        if why == 0 and not (lim and sat[0] != 0.0):  # anti-windup: no adaptation while saturated
+            step = mu
+            if ff == FF_NLMS:
+                pw = 0.0
+                for j in range(T):
+                    if filt:
+                        pw += xf[0, 0, 0, j] * xf[0, 0, 0, j]
+                    else:
+                        pw += rbuf[0, j] * rbuf[0, j]
+                step = mu / (delta + pw)
+            g = e
+            if ff == FF_SMLMS1:  # eq. 35: alpha (alpha e_k + e_{k-1})
+                g = alpha * (alpha * g + eprev[0])
+            wmax = 0.0
+            for j in range(T):
+                if filt:
+                    grad = 0.0
+                    grad += g * xf[0, 0, 0, j]
+                    u = (keep * w[0, 0, j] if leak else w[0, 0, j]) - step * grad
+                else:
+                    u = (keep * w[0, 0, j] if leak else w[0, 0, j]) - step * g * rbuf[0, j]
+                w[0, 0, j] = u
+                wmax = max(wmax, abs(u))
+            if not (wmax <= wlim):  # NaN compares false: caught here too
+                why = 2 if not (wmax < np.inf) or wmax != wmax else 3
+        if why == 0:
+            eprev[0] = e
+        else:  # hand the state over as the general code leaves it at this point
+            par[P_MSF], par[P_MSREF] = msf, msref
+            ib[I_NREF], ib[I_K] = nref, k
+            _diverge(ib, st, why)
+        k += 1
+        if t == nxt:
+            _record(wflat, w_out, nrec)
+            nrec += 1
+            nxt += record_every
+        t += 1
+        if why != 0:
+            break
+    par[P_MSF], par[P_MSREF] = msf, msref
+    ib[I_NREF], ib[I_K] = nref, k
+    return t, nxt, nrec
+
+
+@_jit
+def _siso_lms(cfg, ib, st, io, record_every, nxt):
+    return _run_siso(cfg, ib, st, io, record_every, nxt, FF_LMS, False, False, False)
+
+
+@_jit
+def _siso_any(cfg, ib, st, io, record_every, nxt, ff, filt, lim, leak):
+    return _run_siso(cfg, ib, st, io, record_every, nxt, ff, filt, lim, leak)
+
+
+@_jit
+def _run_general(cfg, ib, st, io, record_every, nxt, t0, nrec):
+    """The general block loop (the streaming calls' per-sample code) from block index ``t0`` on."""
+    r, d, fir, yh, y_out, e_out, w_out, wflat = io
+    for t in range(t0, r.shape[0]):
+        _output(cfg, ib, st, r, t, y_out)
+        _path(fir, yh, y_out, d, e_out, t)
+        _adapt(cfg, ib, st, e_out, t)
+        if t == nxt:
+            _record(wflat, w_out, nrec)
+            nrec += 1
+            nxt += record_every
+    return nrec
+
+
+#: which block loop :func:`run_block` runs (:func:`block_loop`)
+LOOP_GENERAL, LOOP_SISO_LMS, LOOP_SISO = 0, 1, 2
+
+
+@_inline
+def _block_loop(ib, par):
+    if ib[I_M] != 1 or ib[I_R] != 1 or ib[I_L] != 1 or ib[I_FF] == FF_NONE or ib[I_FB] != FB_NONE:
+        return LOOP_GENERAL
+    if ib[I_FF] == FF_LMS and ib[I_FILT] == 0 and ib[I_HAS_LIM] == 0 and 1.0 - par[P_MU] * par[P_LEAK] == 1.0:
+        return LOOP_SISO_LMS
+    return LOOP_SISO
+
+
+@_jit
+def block_loop(ib, fb):
+    """The loop :func:`run_block` starts a block of this controller with (``LOOP_*``; a diverged one runs
+    the general loop, whose per-sample cost after a divergence is small)."""
+    return _block_loop(ib, _sec(ib, fb, S_PAR))
+
+
 @_jit
 def run_block(ib, fb, r, d, fir, yh, y_out, e_out, w_out, record_every, k0):
     """Run output / plant / adapt over a block; record flattened weights every ``record_every``.
 
-    The same inlined per-sample code as the streaming calls, on views built once.  ``k0`` is the global
-    index of the block's first sample so that chunked runs record the same rows.  Returns the number
-    of weight rows written.
+    The same inlined per-sample code as the streaming calls, on views built once; a SISO pure feedforward
+    (lms, nlms, fxlms, sm-lms1) runs its specialised loop :func:`_run_siso` until the block ends or its
+    watchdog trips, the same bits.  ``k0`` is the global index of the block's first sample so that chunked
+    runs record the same rows.  Returns the number of weight rows written.
     """
     cfg, st = _cfg(ib), _unpack(ib, fb)
-    wflat = _sec(ib, fb, S_W)
+    io = (r, d, fir, yh, y_out, e_out, w_out, _sec(ib, fb, S_W))
+    nxt = (-k0) % record_every  # the next block index whose weights are recorded
     nrec = 0
-    for t in range(r.shape[0]):
-        _output(cfg, ib, st, r, t, y_out)
-        _path(fir, yh, y_out, d, e_out, t)
-        _adapt(cfg, ib, st, e_out, t)
-        if (k0 + t) % record_every == 0:
-            for i in range(wflat.shape[0]):
-                w_out[nrec, i] = wflat[i]
-            nrec += 1
-    return nrec
+    t0 = 0
+    kind = _block_loop(ib, st.par) if ib[I_DIV] == 0 else LOOP_GENERAL
+    if kind == LOOP_SISO_LMS:  # the LMS of the paper, compiled alone
+        t0, nxt, nrec = _siso_lms(cfg, ib, st, io, record_every, nxt)
+    elif kind == LOOP_SISO:
+        filt, lim = ib[I_FILT] != 0, ib[I_HAS_LIM] != 0
+        leak = 1.0 - st.par[P_MU] * st.par[P_LEAK] != 1.0
+        t0, nxt, nrec = _siso_any(cfg, ib, st, io, record_every, nxt, ib[I_FF], filt, lim, leak)
+    return _run_general(cfg, ib, st, io, record_every, nxt, t0, nrec)
+
+
+@_jit
+def run_block_general(ib, fb, r, d, fir, yh, y_out, e_out, w_out, record_every, k0):
+    """:func:`run_block` without the specialised loops: the reference the tests hold them to, bit for bit."""
+    io = (r, d, fir, yh, y_out, e_out, w_out, _sec(ib, fb, S_W))
+    return _run_general(_cfg(ib), ib, _unpack(ib, fb), io, record_every, (-k0) % record_every, 0, 0)

@@ -3,7 +3,8 @@
     e_k = d_k + (S * y)_k      (S: the true path, FIR (L, M, n); identity when not given)
 
 The loop is the compiled :func:`mslms.control.kernels.run_block` calling the controller's own streaming
-kernels, so it gives the numbers a per-sample loop over ``output`` / ``adapt`` gives.
+kernels, so it gives the numbers a per-sample loop over ``output`` / ``adapt`` gives (a SISO pure
+feedforward runs a specialised copy of that code, the same bits; ``tests/test_kernel_specialisation.py``).
 """
 
 from __future__ import annotations
