@@ -180,3 +180,15 @@ def test_chunked_testbed_run_equals_one_uninterrupted_reference_run(bench, on_s)
 def test_unknown_engine_is_a_scene_error():
     with pytest.raises(SceneError, match=r"sim\.engine = 'numba'.*'compiled' or 'python'"):
         load_scene(REPO / "scenes" / "bench_strut.toml", [("sim.engine", "numba")])
+
+
+@pytest.mark.parametrize("name", ["off", "fxlms", "mpsm-lms"])
+@pytest.mark.parametrize("divider", [2, 3])
+def test_compiled_equals_python_without_antialias_filter(name, divider):
+    """Without the filter the compiled loop steps a sensor-less copy of the model on every sub-step but a
+    tick's last (nobody reads those sensors): the sampled records are the same bits."""
+    over = [*SHORT, ("sensing.noise_rms", 0.05), ("sim.control_divider", divider)]
+    tb = Testbed(load_scene(REPO / "scenes" / "gearbox_mesh.toml", over))
+    loop = tb.loop(tb.plant())
+    assert loop._quiet_model is not None  # the path under test is taken
+    _assert_same(_runs(tb, name, "python")[0], _runs(tb, name, "compiled")[0])

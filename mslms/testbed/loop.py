@@ -14,6 +14,7 @@ t_k reaches the actuators at t_{k+1}.  Everything is seeded: the same inputs giv
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -129,6 +130,7 @@ class ClosedLoop:
         self.faults.reset()
         ch = self.plant.channels
         self._idx = tuple(_as_index(ix) for ix in (ch.actuators, ch.excitation, ch.error, ch.monitor))
+        self.refresh_model()
 
     def run(
         self,
@@ -277,7 +279,18 @@ class ClosedLoop:
         from .loop_kernel import mj_step_address
 
         p = self.plant
-        return np.array([mj_step_address(), p.model._address, p.data._address], dtype=np.uint64)
+        quiet = 0 if self._quiet_model is None else self._quiet_model._address
+        return np.array([mj_step_address(), p.model._address, p.data._address, quiet], dtype=np.uint64)
+
+    def refresh_model(self) -> None:
+        """Take over changes made to ``plant.model`` (the compiled loop steps a sensor-less copy of it on the
+        sub-steps whose sensors nobody reads: without an anti-alias filter only a tick's last sub-step is
+        sampled, and sensors do not change the dynamics).  Called by :meth:`reset`."""
+        self._quiet_model = None
+        if self._aa == 0.0 and self.divider > 1:
+            q = copy.copy(self.plant.model)
+            q.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+            self._quiet_model = q
 
     def _run_python(self, n, excitation, reference, controller, probe, record_divider, on_block, w_every, w_origin):
         """The reference loop (and the path for controllers without a compiled tick)."""

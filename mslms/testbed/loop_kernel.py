@@ -156,8 +156,9 @@ def run_ticks(
 
     Parameters
     ----------
-    addr : ndarray of uint64, shape (3,)
-        ``mj_step``, ``mjModel*``, ``mjData*``.
+    addr : ndarray of uint64, shape (4,)
+        ``mj_step``, ``mjModel*``, ``mjData*`` and a copy of the model with its sensors disabled, stepped on
+        every sub-step but a tick's last when no anti-alias filter reads them (0: always the model).
     ctrl, sd : ndarray
         ``d.ctrl`` (nu,) and ``d.sensordata`` (nsensordata,), views of the ``mjData``.
     act, exc, err, mon : ndarray of int64
@@ -216,12 +217,13 @@ def run_ticks(
         else:
             for m in range(M):
                 ctrl[act[m]] = drives[k, m]
-        for _ in range(div):
+        for sub in range(div):
             if has_exc:
                 for c in range(C):
                     ctrl[exc[c]] = excitation[j, c]
                 j += 1
-            _call_mj_step(addr[0], addr[1], addr[2])
+            # a sub-step whose sensors nobody reads steps the sensor-less copy of the model (addr[3], 0: none)
+            _call_mj_step(addr[0], addr[3] if sub < div - 1 and addr[3] != 0 else addr[1], addr[2])
             if aa != 0.0:
                 for l in range(L):
                     filt[l] += ((sd[err[l]] - rest[l]) - filt[l]) * aa
