@@ -63,7 +63,7 @@ def _cmd_paper(args) -> int:
 
 
 #: keys of [controller] that are not the algorithm's own parameters
-_CONTROLLER_SECTION_KEYS = {"name", "structure", "limit_v", "filtered_reference", "tuning"}
+_CONTROLLER_SECTION_KEYS = {"name", "structure", "limit_v", "filtered_reference", "isolate_sensors", "tuning"}
 
 
 def _scene(args, controller: str | None = None):

@@ -192,3 +192,16 @@ def test_compiled_equals_python_without_antialias_filter(name, divider):
     loop = tb.loop(tb.plant())
     assert loop._quiet_model is not None  # the path under test is taken
     _assert_same(_runs(tb, name, "python")[0], _runs(tb, name, "compiled")[0])
+
+
+def test_the_compiled_loop_is_recompiled_when_the_controller_kernels_change():
+    """numba caches run_ticks by its own file: the kernels' digest in that file must be the current one."""
+    import hashlib
+
+    from mslms.testbed import loop_kernel
+
+    src = (REPO / "mslms" / "control" / "kernels.py").read_bytes()
+    assert hashlib.sha256(src).hexdigest()[:16] == loop_kernel.KERNELS_DIGEST, (
+        "mslms/control/kernels.py changed: set KERNELS_DIGEST in mslms/testbed/loop_kernel.py to "
+        f"{hashlib.sha256(src).hexdigest()[:16]!r} (else a stale compiled loop is loaded from numba's cache)"
+    )

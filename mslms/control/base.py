@@ -88,6 +88,14 @@ class Watchdog:
         Smoothing coefficient of the fast mean square, in (0, 1].
     drive_limit : float
         Any |drive| above this (before output limits are hit, i.e. without limits) is a runaway.
+    isolate_sensors : bool
+        Sensor health monitoring (fault tolerance): a sensor whose reading is non-finite, stuck (exactly
+        the same ``stuck_samples`` times running: no real accelerometer repeats itself) or implausible (its
+        level, or one reading, ``isolate_ratio_db`` above its own control-off level and that much above the
+        other sensors' typical ratio: one sensor went up, not the plant; three or more sensors) is isolated: the
+        controller adapts and feeds back as if it read 0 (MPSMC: as if it read the model's prediction), and
+        the others go on; it is taken back after ``recover_samples`` clean readings.  The whole controller
+        stops only when every sensor is isolated.  Off: any non-finite reading stops the controller.
     """
 
     weight_limit: float = 1e8
@@ -95,6 +103,10 @@ class Watchdog:
     window: int = 1024
     fast_coef: float = 1.0 / 64.0
     drive_limit: float = 1e12
+    isolate_sensors: bool = False
+    stuck_samples: int = 64
+    recover_samples: int = 1024
+    isolate_ratio_db: float = 60.0
 
     def __post_init__(self):
         check_float("watchdog.weight_limit", self.weight_limit, 0.0, low_open=True)
@@ -102,6 +114,11 @@ class Watchdog:
         check_int("watchdog.window", self.window, low=1)
         check_float("watchdog.fast_coef", self.fast_coef, 0.0, 1.0, low_open=True)
         check_float("watchdog.drive_limit", self.drive_limit, 0.0, low_open=True)
+        if not isinstance(self.isolate_sensors, (bool, np.bool_)):
+            raise ValueError(f"watchdog.isolate_sensors must be true or false, got {self.isolate_sensors!r}")
+        check_int("watchdog.stuck_samples", self.stuck_samples, low=2)
+        check_int("watchdog.recover_samples", self.recover_samples, low=1)
+        check_float("watchdog.isolate_ratio_db", self.isolate_ratio_db, 0.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -233,6 +250,7 @@ class Controller:
         ib[K.I_PORD], ib[K.I_HOR] = order, n_hor
         ib[K.I_NLINE] = k2 // 2
         ib[K.I_NREFMAX] = self.watchdog.window
+        ib[K.I_HLTH] = int(self.watchdog.isolate_sensors)
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         offsets[1:] = np.cumsum([math.prod(shape) for shape in K.section_shapes(ib)])
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
@@ -247,6 +265,8 @@ class Controller:
         wd = self.watchdog
         par[K.P_WLIM], par[K.P_GROWTH2] = wd.weight_limit, 10.0 ** (wd.growth_db / 10.0)
         par[K.P_FASTC], par[K.P_DRVLIM] = wd.fast_coef, wd.drive_limit
+        par[K.P_STUCKN], par[K.P_RECOVN] = wd.stuck_samples, wd.recover_samples
+        par[K.P_ISOLR] = 10.0 ** (wd.isolate_ratio_db / 10.0)
         if self.filtered:
             self._section(K.S_SP)[:] = self.path.fir.ravel()
         for s, arr in design.items():
@@ -309,21 +329,34 @@ class Controller:
             self._section(K.S_PC)[:] = np.ravel(self._design_arrays[K.S_PC])
         par = self._section(K.S_PAR)
         par[K.P_MSF] = par[K.P_MSREF] = 0.0
-        for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF):
+        for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF, K.I_NISO):
             self._ib[i] = 0
+        hl = self._section(K.S_HL).reshape(-1, K.N_HL)
+        ref = hl[:, K.H_REF].copy()  # the control-off levels the loop gave stay
+        hl[:] = 0.0
+        hl[:, K.H_LAST] = np.nan  # no reading yet: the first one cannot repeat it
+        hl[:, K.H_REF] = ref
 
-    def arm_watchdog(self, mean_square: float) -> None:
+    def arm_watchdog(self, mean_square: float, per_sensor=None) -> None:
         """Give the watchdog the error level with control off (mean square per sensor, > 0).
 
         Without it the level is taken from the first ``watchdog.window`` samples after the start, which a
         controller that goes unstable at once has already inflated; a closed loop knows the level from its
-        control-off window and should say so.
+        control-off window and should say so.  ``per_sensor`` (L,), each sensor's own control-off mean
+        square, is the reference of the sensor health screening (``watchdog.isolate_sensors``).
         """
         ms = check_float("mean_square", mean_square, 0.0, low_open=True)
         par = self._section(K.S_PAR)
         par[K.P_MSREF] = ms
         par[K.P_MSF] = ms
         self._ib[K.I_NREF] = self._ib[K.I_NREFMAX]
+        hl = self._section(K.S_HL).reshape(-1, K.N_HL)
+        if per_sensor is not None and hl.shape[0]:
+            per = check_array("per_sensor", per_sensor, shape=(self.n_err,))
+            if not np.all(per > 0):
+                raise ValueError(f"per_sensor must hold {self.n_err} mean squares > 0, got {per.tolist()}")
+            hl[:, K.H_REF] = per
+            hl[:, K.H_MS] = per  # the fast mean squares start at the control-off level
 
     # ---- inspection -----------------------------------------------------------------------------------
     @property
@@ -334,6 +367,25 @@ class Controller:
     def weights(self) -> np.ndarray:
         """Copy of the adaptive FIR weights, shape (M, R, taps) (empty taps for pure feedback)."""
         return self._section(K.S_W).reshape(self.n_act, self.n_refs, self.taps).copy()
+
+    def sensor_health(self) -> list[dict[str, Any]]:
+        """Per error sensor: ``isolated`` (now), ``reason`` (of the last isolation), ``isolations`` (count),
+        ``first_isolated`` and ``last_change`` (sample indices, None when never); empty without health
+        monitoring (``watchdog.isolate_sensors``)."""
+        hl = self._section(K.S_HL).reshape(-1, K.N_HL)
+        out = []
+        for row in hl:
+            n = int(row[K.H_NISO])
+            out.append(
+                {
+                    "isolated": bool(row[K.H_STATUS]),
+                    "reason": K.SENSOR_REASONS.get(int(row[K.H_REASON])) if n else None,
+                    "isolations": n,
+                    "first_isolated": int(row[K.H_FIRST]) if n else None,
+                    "last_change": int(row[K.H_CHANGE]) if n else None,
+                }
+            )
+        return out
 
     @property
     def n_samples(self) -> int:

@@ -32,9 +32,12 @@ class Decentralized:
         for c in self.controllers:
             c.warm_up()
 
-    def arm_watchdog(self, mean_square: float) -> None:
-        for c in self.controllers:
-            c.arm_watchdog(mean_square)
+    def arm_watchdog(self, mean_square: float, per_sensor=None) -> None:
+        for m, c in enumerate(self.controllers):
+            c.arm_watchdog(mean_square, None if per_sensor is None else [per_sensor[m]])
+
+    def sensor_health(self) -> list[dict]:
+        return [h for c in self.controllers for h in c.sensor_health()]
 
     @property
     def weights(self) -> np.ndarray:

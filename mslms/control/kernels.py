@@ -28,6 +28,7 @@ I_DIV, I_DIVK, I_DIVWHY = 12, 13, 14  # divergence flag, sample index, reason co
 I_K, I_NREF, I_NREFMAX = 15, 16, 17  # samples adapted, samples in the watchdog's reference window
 I_PRED, I_PORD, I_HOR = 18, 19, 20  # MPSMC disturbance predictor: kind, order p, horizon N
 I_NLINE = 21  # MPSMC "lines" predictor: number of modelled lines K (oscillator state 2 K per sensor)
+I_HLTH, I_NISO = 22, 23  # sensor health monitoring on; sensors isolated now
 I_OFF = 24  # offsets of the float sections start here
 
 # feedforward rules
@@ -74,6 +75,8 @@ State = namedtuple(
         "okg",  # "lines": steady-state Kalman gain (2K,)
         "xo",  # "lines": oscillator prior (L, 2K)
         "xfo",  # "lines": its filtered estimate (L, 2K)
+        "hl",  # sensor health, one row per sensor (L, N_HL), health monitoring only
+        "ec",  # the error as adapted on: isolated sensors read 0 (L,), health monitoring only
     ],
 )
 (
@@ -106,6 +109,8 @@ State = namedtuple(
     S_OKG,
     S_XO,
     S_XFO,
+    S_HL,
+    S_EC,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -116,7 +121,14 @@ P_LO, P_HI, P_WLIM, P_GROWTH2, P_FASTC, P_DRVLIM = 6, 7, 8, 9, 10, 11
 P_MSF, P_MSREF = 12, 13  # watchdog state: fast mean-square error, reference level
 P_PMU, P_PDELTA = 14, 15  # predictor: NLMS step, regularisation of its normalisation
 P_UKEEP = 16  # MPSMC: U_j = ukeep U_{j-1} + dU_j (1 - input leak)
-N_PAR = 18
+P_STUCKN, P_RECOVN, P_ISOLR = 17, 18, 19  # sensor health: repeats = stuck, clean samples to recover, level ratio
+N_PAR = 20
+
+# ---- sensor health (section S_HL, one row per sensor) -----------------------------------------------
+H_STATUS, H_REASON, H_STUCK, H_CLEAN, H_LAST, H_MS, H_REF, H_NISO, H_FIRST, H_CHANGE = range(10)
+N_HL = 10
+#: why a sensor was isolated (H_REASON)
+SENSOR_REASONS = {1: "non-finite reading", 2: "stuck (the same reading repeated)", 3: "implausible level"}
 
 #: the slots filled from a controller's parameters: (slot, parameter name, value when it has no such
 #: parameter, map from the parameter's value to the slot's); the other slots are limits, watchdog settings
@@ -140,6 +152,7 @@ DIV_REASONS = {
     4: "error grew above the watchdog's growth limit over its starting level",
     5: "drive non-finite or ran away",
     6: "non-finite reference input",
+    7: "every error sensor failed (all isolated)",
 }
 
 
@@ -163,7 +176,8 @@ def _shapes(ib):
     ml = M if lines else 0
     ll = L if lines else 0
     k2 = 2 * ib[I_NLINE]
-    return (
+    lh = L if ib[I_HLTH] != 0 else 0
+    head = (
         (N_PAR,),
         (M, R, T),
         (R, H),
@@ -194,6 +208,8 @@ def _shapes(ib):
         (ll, k2),
         (ll, k2),
     )
+    # two displays: CPython builds one this long as a list, which numba cannot type as a tuple
+    return head + ((lh, N_HL), (lh,))  # noqa: RUF005
 
 
 @_jit
@@ -236,6 +252,8 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_OKG),
         _sec(ib, fb, S_XO).reshape(sh[S_XO]),
         _sec(ib, fb, S_XFO).reshape(sh[S_XFO]),
+        _sec(ib, fb, S_HL).reshape(sh[S_HL]),
+        _sec(ib, fb, S_EC),
     )
 
 
@@ -355,10 +373,13 @@ def _lines_feedback(st, L, M, n):
     eprev, yfb, X = st.eprev, st.yfb, st.E
     Kx, Kdx, ocs, kg, xo, xf = st.Kx, st.Kdx, st.ocs, st.okg, st.xo, st.xfo
     k2 = kg.shape[0]
+    hl = st.hl
     for l in range(L):
         v = eprev[l] - X[l]
         for j in range(0, k2, 2):  # Ho = [1 0 1 0 ...]: the sum of the lines' cosine components
             v -= xo[l, j]
+        if hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0:  # an isolated sensor: no measurement, the prior stands
+            v = 0.0
         for j in range(k2):
             xf[l, j] = xo[l, j] + kg[j] * v
     for m in range(M):
@@ -526,10 +547,99 @@ def _output(cfg, ib, st, r, t, y_out):
 
 @_inline
 def _adapt(cfg, ib, st, e, t):
-    """Adapt with error row ``e[t]`` (L,); counts the sample even when diverged (global index)."""
+    """Adapt with error row ``e[t]`` (L,); counts the sample even when diverged (global index).
+
+    With sensor health monitoring the row is screened first (:func:`_screen`) and the controller adapts on
+    the screened copy, in which an isolated sensor reads 0."""
     if ib[I_DIV] == 0:
-        _adapt_live(cfg, ib, st, e, t)
+        if ib[I_HLTH] != 0:
+            if _screen(ib, st, e, t):
+                ec = st.ec
+                _adapt_live(cfg, ib, st, ec.reshape((1, ec.shape[0])), 0)
+        else:
+            _adapt_live(cfg, ib, st, e, t)
     ib[I_K] += 1
+
+
+@_inline
+def _typical_ratio(hl, skip):
+    """The sensors' typical level ratio (fast mean square over the control-off level): their mean without the
+    highest and the lowest (the median of three or four), sensor ``skip`` and isolated ones left out; -1 when
+    fewer than two ratios are known."""
+    tot = 0.0
+    n = 0
+    lo = np.inf
+    hi = 0.0
+    for j in range(hl.shape[0]):
+        if j != skip and hl[j, H_STATUS] == 0.0 and hl[j, H_REF] > 0.0 and np.isfinite(hl[j, H_MS]):
+            rj = hl[j, H_MS] / hl[j, H_REF]
+            tot += rj
+            n += 1
+            lo = min(lo, rj)
+            hi = max(hi, rj)
+    if n < 2:
+        return -1.0
+    return (tot - lo - hi) / (n - 2) if n > 2 else 0.5 * (lo + hi)
+
+
+@_inline
+def _screen(ib, st, e, t):
+    """Sensor health: isolate a sensor whose reading is non-finite, stuck (exactly the same ``P_STUCKN``
+    times running) or implausible (its fast mean square, or one squared reading, over its control-off level
+    more than ``P_ISOLR``,
+    and more than ``P_ISOLR`` times the other sensors' typical ratio: one sensor, not the plant, went up;
+    with three or more sensors); take it back after ``P_RECOVN`` clean samples.  Writes the screened row into ``st.ec``.
+
+    Returns False (and stops the controller, reason 7) when every sensor is isolated.
+    """
+    hl, ec, par = st.hl, st.ec, st.par
+    L = hl.shape[0]
+    k = ib[I_K]
+    fc = par[P_FASTC]
+    for l in range(L):
+        v = e[t, l]
+        bad = 0
+        if not np.isfinite(v):
+            bad = 1
+        else:
+            if v == hl[l, H_LAST]:
+                hl[l, H_STUCK] += 1.0
+            else:
+                hl[l, H_STUCK] = 0.0
+            hl[l, H_LAST] = v
+            hl[l, H_MS] += fc * (v * v - hl[l, H_MS])
+            if hl[l, H_STUCK] >= par[P_STUCKN]:
+                bad = 2
+        ec[l] = v
+        st_l = hl[l, H_STATUS]
+        if bad == 0 and L >= 3 and hl[l, H_REF] > 0.0:
+            # implausible level: far above its own control-off level while the others are not
+            r_l = max(hl[l, H_MS], v * v) / hl[l, H_REF]  # one reading that far out is no vibration either
+            med = _typical_ratio(hl, l)
+            if med >= 0.0 and r_l > par[P_ISOLR] * max(med, 1.0):
+                bad = 3
+        if bad != 0:
+            hl[l, H_CLEAN] = 0.0
+            if st_l == 0.0:
+                hl[l, H_STATUS] = 1.0
+                hl[l, H_REASON] = float(bad)
+                hl[l, H_NISO] += 1.0
+                if hl[l, H_NISO] == 1.0:
+                    hl[l, H_FIRST] = float(k)
+                hl[l, H_CHANGE] = float(k)
+                ib[I_NISO] += 1
+        elif st_l != 0.0:
+            hl[l, H_CLEAN] += 1.0
+            if hl[l, H_CLEAN] >= par[P_RECOVN]:
+                hl[l, H_STATUS] = 0.0
+                hl[l, H_CHANGE] = float(k)
+                ib[I_NISO] -= 1
+        if hl[l, H_STATUS] != 0.0:
+            ec[l] = 0.0
+    if ib[I_NISO] >= L:
+        _diverge(ib, st, 7)
+        return False
+    return True
 
 
 @_inline
@@ -543,7 +653,7 @@ def _adapt_live(cfg, ib, st, e, t):
             _diverge(ib, st, 1)
             return
         ms += v * v
-    ms /= L
+    ms /= L - ib[I_NISO]  # isolated sensors read 0: the level of the healthy ones
     # watchdog: fast mean square against the level seen while the controller started
     par[P_MSF] += par[P_FASTC] * (ms - par[P_MSF])
     if ib[I_NREF] < ib[I_NREFMAX]:
@@ -552,8 +662,12 @@ def _adapt_live(cfg, ib, st, e, t):
             if par[P_MSF] > par[P_MSREF]:
                 par[P_MSREF] = par[P_MSF]
     elif par[P_MSF] > par[P_GROWTH2] * par[P_MSREF]:
-        _diverge(ib, st, 4)
-        return
+        # with the sensor screening on, growth means the plant's: most sensors up, not one loud sensor (the
+        # screening isolates that one when it is implausible); else the level over all sensors
+        typ = _typical_ratio(st.hl, -1) if ib[I_HLTH] != 0 and L - ib[I_NISO] >= 3 else -1.0
+        if typ < 0.0 or typ > par[P_GROWTH2]:
+            _diverge(ib, st, 4)
+            return
 
     if ff != FF_NONE:
         w, rbuf, xf, sat = st.w, st.rbuf, st.xf, st.sat
@@ -605,10 +719,19 @@ def _adapt_live(cfg, ib, st, e, t):
         for l in range(L):
             s[l] = alpha * e[t, l] + eprev[l]  # eq. 37 surface
     elif fbl == FB_MPSMC and ib[I_PRED] != PRED_LINES:  # "lines": E is the parallel model, stepped in _output
-        E = st.E
+        E, hl = st.E, st.hl
         _shift_error_state(E, st.U, L, M, nae)
         for c in range(L):
             E[c] = e[t, c]
+            if hl.shape[0] > 0 and hl[c, H_STATUS] != 0.0:
+                # an isolated sensor: its newest error is the model's one-step prediction from the state before
+                # the shift (Eold) and the last input, so its lumped disturbance estimate (eq. 27) stays 0
+                acc = 0.0
+                for j in range(st.Eold.shape[0]):
+                    acc += st.A[c, j] * st.Eold[j]
+                for j in range(M):
+                    acc += st.B[c, j] * st.U[j]
+                E[c] = acc
     for l in range(L):
         eprev[l] = e[t, l]
 
@@ -829,6 +952,8 @@ LOOP_GENERAL, LOOP_SISO_LMS, LOOP_SISO = 0, 1, 2
 @_inline
 def _block_loop(ib, par):
     if ib[I_M] != 1 or ib[I_R] != 1 or ib[I_L] != 1 or ib[I_FF] == FF_NONE or ib[I_FB] != FB_NONE:
+        return LOOP_GENERAL
+    if ib[I_HLTH] != 0:  # sensor health screening runs in the general loop only
         return LOOP_GENERAL
     if ib[I_FF] == FF_LMS and ib[I_FILT] == 0 and ib[I_HAS_LIM] == 0 and 1.0 - par[P_MU] * par[P_LEAK] == 1.0:
         return LOOP_SISO_LMS

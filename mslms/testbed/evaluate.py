@@ -87,6 +87,7 @@ def summarize(r: SimResult) -> dict:
             "saturated_fraction": finite_or_none(eff["saturated_fraction"]),
         },
         "identification_fit_db": r.identification_fit_db,
+        "faults": _faults(r),
         "sim": {
             "physics_hz": r.physics_hz,
             "control_hz": r.control_hz,
@@ -94,6 +95,48 @@ def summarize(r: SimResult) -> dict:
             "wall_s": round(r.wall_s, 3),
             "realtime_factor": round(sim_s / r.loop_wall_s, 3),
         },
+    }
+
+
+def _faults(r: SimResult) -> dict | None:
+    """What was injected (times from the start of the excited run, s) and what the controller did about each
+    sensor (isolated, why, when); None for a scene without faults and without isolations."""
+    injected = [
+        {
+            k: v
+            for k, v in (
+                ("name", f.name),
+                ("target", f.target),
+                ("channel", f.channel),
+                ("kind", f.kind),
+                ("start_s", f.start_s),
+                ("end_s", f.end_s or None),
+                ("value", f.value),
+            )
+        }
+        for f in r.scene.active_faults
+    ]
+    sensors = []
+    for h in r.sensor_health:
+        sensors.append(
+            {
+                "sensor": h["sensor"],
+                "isolated_at_end": h["isolated"],
+                "isolations": h["isolations"],
+                "reason": h["reason"],
+                "first_isolated_s": None
+                if h["first_isolated"] is None
+                else round(h["first_isolated"] / r.control_hz, 6),
+                "last_change_s": None if h["last_change"] is None else round(h["last_change"] / r.control_hz, 6),
+            }
+        )
+    if not injected and not any(s["isolations"] for s in sensors):
+        return None
+    return {
+        "injected": injected,
+        "sensors": sensors,
+        "actuators": "not monitored: a stack that fails shows in the error, the controller has no path check "
+        "without online identification",
     }
 
 
@@ -127,6 +170,24 @@ def tone_table(summary: dict) -> str:
     lines.append(
         f"convergence time: {summary['convergence_time_s']} s;  real-time factor {summary['sim']['realtime_factor']}"
     )
+    faults = summary.get("faults")
+    if faults:
+        for f in faults["injected"]:
+            end = f" to {f['end_s']:g} s" if f["end_s"] else ""
+            lines.append(
+                f"fault injected: {f['name']}: {f['target']} {f['channel']} {f['kind']} from {f['start_s']:g} s{end}"
+            )
+        for h in faults["sensors"]:
+            if h["isolations"]:
+                lines.append(
+                    f"sensor {h['sensor']}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
+                    + (
+                        "still isolated at the end"
+                        if h["isolated_at_end"]
+                        else f"taken back at {h['last_change_s']:g} s"
+                    )
+                    + (f", {h['isolations']} isolations" if h["isolations"] > 1 else "")
+                )
     return "\n".join(lines)
 
 

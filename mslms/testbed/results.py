@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import zipfile
 import zlib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +74,7 @@ class SimResult:
     identification_fit_db: dict | None
     wall_s: float
     loop_wall_s: float
+    sensor_health: list = field(default_factory=list)  # per error sensor, what the controller did (faults)
 
     @property
     def diverged(self) -> bool:

@@ -162,6 +162,9 @@ class ControllerSection:
     # feedforward of every algorithm that has the option (nlms, sm-lms1/2, mpsm-lms) filtered through the
     # identified path: the strut paths have well over 90 degrees of phase at the mesh tones
     filtered_reference: bool = True
+    # fault tolerance: a failed error sensor (non-finite, stuck, implausible) is isolated and the controller
+    # goes on with the others (mslms.control.base.Watchdog.isolate_sensors)
+    isolate_sensors: bool = True
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
     tuning: dict = field(default_factory=dict)
@@ -327,6 +330,7 @@ class Scene:
             structure=self.controller.structure,
             limit_v=self.controller.limit_v,
             filtered_reference=self.controller.filtered_reference,
+            isolate_sensors=self.controller.isolate_sensors,
             params=params,
             tuning=self.controller.tuning,
         )
@@ -521,7 +525,7 @@ def _check_controller(c: ControllerSection, where: str) -> None:
         if k not in valid:
             raise SceneError(
                 f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
-                f"{', '.join(['name', 'structure', 'limit_v', 'filtered_reference', *valid])}"
+                f"{', '.join(['name', 'structure', 'limit_v', 'filtered_reference', 'isolate_sensors', *valid])}"
             )
     try:
         cls.Params(**c.params)

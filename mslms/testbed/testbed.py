@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..control import Decentralized, controller_needs, get_controller, make_controller
+from ..control import Decentralized, Watchdog, controller_needs, get_controller, make_controller
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
 from . import records
@@ -199,8 +199,10 @@ class Testbed:
         needs = controller_needs(cls)
         limit = (-c.limit_v, c.limit_v) if c.limit_v > 0 else limits
 
+        watchdog = Watchdog(isolate_sensors=c.isolate_sensors)
+
         def one(idn: PathIdentification):
-            kw = dict(c.params, limit=limit)
+            kw = dict(c.params, limit=limit, watchdog=watchdog)
             if "path" in needs:
                 kw["path"] = idn.path
             if "filtered" in needs:
@@ -277,7 +279,9 @@ class Testbed:
             for k0, m in _chunks(0, n_off):
                 self._chunk(loop, gen, rec, k0, m, None, s.record_divider, prog, 0, 0)
             if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
-                ctrl.arm_watchdog(max(float(np.mean(rec.error_rows(n_off // 2, n_off) ** 2)), 1e-300))
+                e_off = rec.error_rows(n_off // 2, n_off)
+                per_sensor = np.maximum(np.mean(e_off**2, axis=0), 1e-300)
+                ctrl.arm_watchdog(max(float(np.mean(e_off**2)), 1e-300), per_sensor)
             for k0, m in _chunks(n_off, n):
                 self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
             if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
@@ -321,6 +325,7 @@ class Testbed:
             else {"fir": ident.fir_fit_db.tolist(), "arx": ident.arx_fit_db.tolist()},
             wall_s=time.perf_counter() - t_wall,
             loop_wall_s=loop_wall_s,
+            sensor_health=_health(ctrl, plant.error_names, n_off),
         )
 
     def _check_windows(self, n_off: int, n_on: int, control_hz: float) -> None:
@@ -375,6 +380,20 @@ class Testbed:
         if any(n != "off" for n in names):
             self.identification  # noqa: B018  (one path model for all)
         return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
+
+
+def _health(ctrl, names, n_off: int) -> list[dict]:
+    """The controller's sensor health report with names and global sample indices (``[]``: none kept)."""
+    if ctrl is None or not hasattr(ctrl, "sensor_health"):
+        return []
+    out = []
+    for name, h in zip(names, ctrl.sensor_health(), strict=False):
+        h = dict(h, sensor=name)
+        for k in ("first_isolated", "last_change"):
+            if h[k] is not None:
+                h[k] += n_off  # the controller counts from switch-on
+        out.append(h)
+    return out
 
 
 class SimulationError(ValueError):
