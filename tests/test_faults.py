@@ -168,3 +168,17 @@ def test_loop_faults_layout():
 def test_bad_fault_tables_are_one_line_scene_errors(over, match):
     with pytest.raises(SceneError, match=match):
         load_scene(GEARBOX, over)
+
+
+def test_the_live_view_shows_active_faults_and_isolated_sensors():
+    from mslms.viz.live import LiveSim
+    from mslms.viz.panel_data import status_markdown
+
+    scene = load_scene(REPO / "scenes" / "gearbox_sensor_fault.toml", [*SHORT, ("faults.foot0_nan.start_s", 0.02)])
+    live = LiveSim(scene, shadow=False)
+    snap = live.step()
+    assert snap.health == ""  # before the fault
+    for _ in range(3):
+        snap = live.step()
+    assert "fault foot0_nan: foot0_acc:z nan" in snap.health and "foot0_acc:z isolated (non-finite" in snap.health
+    assert snap.health in status_markdown(snap, "live", 1.0)

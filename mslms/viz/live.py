@@ -72,6 +72,7 @@ class Snapshot:
     message: str
     params: dict = field(default_factory=dict)
     chunks: int = 0
+    health: str = ""  # the controller's isolated sensors and the faults active now, one line (empty: none)
 
 
 class _Ring:
@@ -509,9 +510,23 @@ class LiveSim:
             message=self.message,
             params=dict(self.params.get(self._name, {})),
             chunks=self._chunks,
+            health=self._health_line(),
         )
         with self._lock:
             self._snap = snap
+
+    def _health_line(self) -> str:
+        """The faults active now (scene [faults]) and the sensors the controller has isolated, one line."""
+        parts = []
+        t = self.loop._tick / self.control_hz  # the loop's tick count is the fault clock
+        for f in self.scene.active_faults:
+            if f.start_s <= t and (not f.end_s or t < f.end_s):
+                parts.append(f"fault {f.name}: {f.channel} {f.kind}")
+        health = self.ctrl.sensor_health() if self.ctrl is not None and hasattr(self.ctrl, "sensor_health") else []
+        for name, h in zip(self.plant.error_names, health, strict=False):
+            if h["isolated"]:
+                parts.append(f"{name} isolated ({h['reason']})")
+        return "; ".join(parts)
 
     def _attenuation(self, x, xo, lines, fs) -> np.ndarray:
         if not lines or self.shadow is None:

@@ -119,6 +119,7 @@ def status_markdown(snap, kind: str, frame_ms: float) -> str:
         + f"  \nshaft {snap.shaft_hz:.1f} Hz, amplitude x{snap.amplitude_scale:g}"
         + ("" if snap.sidebands else ", no sidebands")
         + ("  \n" + snap.message if snap.message else "")
+        + ("  \n**⚠ " + snap.health + "**" if getattr(snap, "health", "") else "")
     )
 
 
