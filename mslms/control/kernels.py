@@ -612,9 +612,11 @@ def _screen(ib, st, e, t):
                 bad = 2
         ec[l] = v
         st_l = hl[l, H_STATUS]
-        if bad == 0 and L >= 3 and hl[l, H_REF] > 0.0:
-            # implausible level: far above its own control-off level while the others are not
-            r_l = max(hl[l, H_MS], v * v) / hl[l, H_REF]  # one reading that far out is no vibration either
+        # implausible level: far above its own control-off level while the others are not (the threshold is
+        # at least P_ISOLR times the reference: below that nothing else needs looking at)
+        lvl = max(hl[l, H_MS], v * v)  # one reading that far out is no vibration either
+        if bad == 0 and L >= 3 and hl[l, H_REF] > 0.0 and lvl > par[P_ISOLR] * hl[l, H_REF]:
+            r_l = lvl / hl[l, H_REF]
             med = _typical_ratio(hl, l)
             if med >= 0.0 and r_l > par[P_ISOLR] * max(med, 1.0):
                 bad = 3
