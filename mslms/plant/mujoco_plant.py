@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 _AXES = {"x": 0, "y": 1, "z": 2}
+_JOINT_DOFS = {0: 6, 1: 3, 2: 1, 3: 1}  # mjtJoint: free, ball, slide, hinge
 
 
 class PlantError(ValueError):
@@ -193,6 +194,52 @@ class MujocoPlant:
     def monitor(self) -> np.ndarray:
         """Dynamic part of the monitor sensors (P,)."""
         return self.data.sensordata[self._mon] - self._mon_rest
+
+    # ---- changes of the running plant ---------------------------------------------------------------
+    def change_targets(self, what: str, target: str) -> list[int]:
+        """The model indices a change of ``what`` (``mass``, ``stiffness``, ``damping``, ``actuator_gain``)
+        on ``target`` acts on (``""``: all of them).  Raises PlantError naming the valid targets."""
+        m = self.model
+        if what == "mass":
+            names = [m.body(i).name for i in range(1, m.nbody)]  # the world body has no mass
+            ids = list(range(1, m.nbody))
+        elif what in ("stiffness", "damping"):
+            names = [m.tendon(i).name for i in range(m.ntendon)] + [m.joint(i).name for i in range(m.njnt)]
+            ids = list(range(m.ntendon + m.njnt))  # tendons first, then joints
+        elif what == "actuator_gain":
+            ids = self.actuator_ids(self.actuator_names)
+            names = list(self.actuator_names)
+        else:
+            raise PlantError(f"change of {what!r}: must be one of mass, stiffness, damping, actuator_gain")
+        if not target:
+            return ids
+        if target not in names:
+            raise PlantError(f"changes: no {what} target {target!r} in {self.path.name}; valid: {', '.join(names)}")
+        return [ids[names.index(target)]]
+
+    def apply_change(self, what: str, target: str, scale: float) -> None:
+        """Multiply the ``what`` of ``target`` by ``scale`` in the running model (between steps; the state
+        is kept).  A mass change recomputes the constants the mass matrix is built from."""
+        m = self.model
+        ids = self.change_targets(what, target)
+        if what == "mass":
+            m.body_mass[ids] *= scale
+            m.body_inertia[ids] *= scale
+            mujoco.mj_setConst(m, mujoco.MjData(m))  # on a scratch MjData: this one keeps its state
+        elif what in ("stiffness", "damping"):
+            nt = m.ntendon
+            tend = [i for i in ids if i < nt]
+            jnt = [i - nt for i in ids if i >= nt]
+            if what == "stiffness":
+                m.tendon_stiffness[tend] *= scale
+                m.jnt_stiffness[jnt] *= scale
+            else:
+                m.tendon_damping[tend] *= scale
+                for j in jnt:
+                    a, n = int(m.jnt_dofadr[j]), _JOINT_DOFS[int(m.jnt_type[j])]
+                    m.dof_damping[a : a + n] *= scale
+        else:
+            m.actuator_gainprm[ids, 0] *= scale
 
     # ---- linearisation -------------------------------------------------------------------------------
     def linearize(self, eps: float = 1e-6):

@@ -88,6 +88,12 @@ def summarize(r: SimResult) -> dict:
         },
         "identification_fit_db": r.identification_fit_db,
         "faults": _faults(r),
+        "changes": [
+            {"name": c.name, "at_s": c.at_s, "what": c.what, "target": c.target or "all", "scale": c.scale}
+            for c in r.scene.changes
+            if c.at_s * r.control_hz < r.n_samples
+        ]
+        or None,
         "sim": {
             "physics_hz": r.physics_hz,
             "control_hz": r.control_hz,

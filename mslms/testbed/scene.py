@@ -260,6 +260,34 @@ class Fault:
             err("value", self.value, "> 0 (the noise burst's rms, sensor units)")
 
 
+_NAMED_TABLES = ("faults", "changes")  # sections of [SECTION.NAME] tables
+PLANT_CHANGES = ("mass", "stiffness", "damping", "actuator_gain")  # what a [changes.NAME] table scales
+
+
+@dataclass(frozen=True, kw_only=True)
+class Change:
+    """One change of the running plant: ``[changes.NAME]`` (see docs/testbed.md).
+
+    At ``at_s`` (from the start of the excited run) the ``what`` of ``target`` is multiplied by ``scale``:
+    ``mass`` a body's mass and inertia, ``stiffness`` / ``damping`` a tendon's or a joint's, ``actuator_gain``
+    an actuator's gain; ``target = ""`` means every body, every tendon and joint, or every control actuator.
+    """
+
+    name: str = ""
+    at_s: float = 0.0
+    what: str = "mass"
+    target: str = ""
+    scale: float = 1.0
+
+    def check(self, err):
+        if self.what not in PLANT_CHANGES:
+            err("what", self.what, "one of " + ", ".join(PLANT_CHANGES))
+        if not self.at_s > 0:
+            err("at_s", self.at_s, "> 0 (s from the start of the excited run)")
+        if not self.scale > 0:
+            err("scale", self.scale, "> 0 (a factor)")
+
+
 SECTIONS: dict[str, type] = {
     "sim": SimSection,
     "plant": PlantSection,
@@ -286,6 +314,7 @@ class Scene:
     identification: IdentificationSection
     transmissibility: TransmissibilitySection
     faults: tuple[Fault, ...] = ()
+    changes: tuple[Change, ...] = ()
 
     @property
     def active_faults(self) -> tuple[Fault, ...]:
@@ -311,6 +340,8 @@ class Scene:
             out[s] = d
         if self.faults:
             out["faults"] = {f.name: {k: v for k, v in asdict(f).items() if k != "name"} for f in self.faults}
+        if self.changes:
+            out["changes"] = {c.name: {k: v for k, v in asdict(c).items() if k != "name"} for c in self.changes}
         return out
 
     def with_controller(self, name: str, **params) -> Scene:
@@ -363,19 +394,19 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     data = copy.deepcopy(data)
     for key, value in overrides or []:
         section, _, name = key.partition(".")
-        if not name or section not in (*SECTIONS, "scene", "faults"):
+        if not name or section not in (*SECTIONS, "scene", *_NAMED_TABLES):
             raise SceneError(
                 f"{where}: override {key!r} must be section.key with section one of "
-                f"{', '.join(('scene', *SECTIONS, 'faults'))}"
+                f"{', '.join(('scene', *SECTIONS, *_NAMED_TABLES))}"
             )
-        if section == "faults":  # faults.NAME.KEY
-            fault, _, field_ = name.rpartition(".")
-            if not fault or not field_:
-                raise SceneError(f"{where}: override {key!r} must be faults.NAME.KEY")
-            faults = data.setdefault("faults", {})
-            if not isinstance(faults, dict):
-                raise SceneError(f"{where}: [faults] must be a table of fault tables")
-            faults.setdefault(fault, {})[field_] = value
+        if section in _NAMED_TABLES:  # faults.NAME.KEY, changes.NAME.KEY
+            entry, _, field_ = name.rpartition(".")
+            if not entry or not field_:
+                raise SceneError(f"{where}: override {key!r} must be {section}.NAME.KEY")
+            tables = data.setdefault(section, {})
+            if not isinstance(tables, dict):
+                raise SceneError(f"{where}: [{section}] must be a table of [{section}.NAME] tables")
+            tables.setdefault(entry, {})[field_] = value
             continue
         if section == "controller" and name.startswith("tuning."):  # controller.tuning.NAME.KEY
             _, _, rest = name.partition(".")
@@ -388,9 +419,10 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
             tuning.setdefault(algo, {})[param] = value
             continue
         data.setdefault(section, {})[name] = value
-    unknown = sorted(set(data) - {"scene", "faults", *SECTIONS})
+    unknown = sorted(set(data) - {"scene", *_NAMED_TABLES, *SECTIONS})
     if unknown:
-        raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {', '.join(('scene', *SECTIONS, 'faults'))}")
+        valid = ", ".join(("scene", *SECTIONS, *_NAMED_TABLES))
+        raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {valid}")
     head = data.get("scene", {})
     if not isinstance(head, dict):
         raise SceneError(f"{where}: [scene] must be a table (name, description), got {head!r}")
@@ -405,13 +437,31 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
         sections[name] = _section(cls, name, data.get(name, {}), where)
     _check_controller(sections["controller"], where)
     faults = _faults(data.get("faults", {}), sections["plant"], where)
+    changes = _changes(data.get("changes", {}), where)
     return Scene(
         name=str(head.get("name", Path(where).stem)),
         description=str(head.get("description", "")),
         path=origin or (where if where != "<scene>" else ""),
         faults=faults,
+        changes=changes,
         **sections,
     )
+
+
+def _changes(raw, where: str) -> tuple[Change, ...]:
+    """``[changes.NAME]`` tables, each checked (the target's name is checked against the model by the testbed),
+    in time order."""
+    if not isinstance(raw, dict):
+        raise SceneError(f"{where}: [changes] must be a table of change tables ([changes.NAME]), got {raw!r}")
+    out = []
+    for name, table in raw.items():
+        if not isinstance(table, dict):
+            raise SceneError(f"{where}: changes.{name} must be a table (at_s, what, target, scale)")
+        if "name" in table:
+            raise SceneError(f"{where}: unknown key changes.{name}.name; the table's own name is the change's name")
+        c = _section(Change, f"changes.{name}", table, where)
+        out.append(Change(**{**asdict(c), "name": name}))
+    return tuple(sorted(out, key=lambda c: c.at_s))
 
 
 def _faults(raw, plant: PlantSection, where: str) -> tuple[Fault, ...]:

@@ -10,6 +10,7 @@ meet only in :class:`~mslms.testbed.loop.ClosedLoop`.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import shutil
@@ -256,6 +257,7 @@ class Testbed:
             )
         self._check_windows(n_off, n_on, control_hz)
         _check_memory(self.scene, plant, self.n_refs, n_off + n_on)
+        changes = self._change_ticks(plant, control_hz, n_off + n_on)  # targets checked before any work
         ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
         gen = self.excitation(physics_hz)
         n = n_off + n_on
@@ -276,13 +278,15 @@ class Testbed:
         loop.reset()
         t_loop = time.perf_counter()
         try:
-            for k0, m in _chunks(0, n_off):
+            for k0, m in _chunks(0, n_off, changes):
+                self._apply_changes(changes, k0, loop)
                 self._chunk(loop, gen, rec, k0, m, None, s.record_divider, prog, 0, 0)
             if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
                 e_off = rec.error_rows(n_off // 2, n_off)
                 per_sensor = np.maximum(np.mean(e_off**2, axis=0), 1e-300)
                 ctrl.arm_watchdog(max(float(np.mean(e_off**2)), 1e-300), per_sensor)
-            for k0, m in _chunks(n_off, n):
+            for k0, m in _chunks(n_off, n, changes):
+                self._apply_changes(changes, k0, loop)
                 self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
             if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
                 rec.add_weights(np.ravel(ctrl.weights)[None, :], np.array([n - 1], dtype=np.int64))
@@ -327,6 +331,25 @@ class Testbed:
             loop_wall_s=loop_wall_s,
             sensor_health=_health(ctrl, plant.error_names, n_off),
         )
+
+    def _change_ticks(self, plant: MujocoPlant, control_hz: float, n: int) -> list:
+        """(tick, change) of the scene's plant changes inside the run, every target checked first."""
+        out = []
+        for c in self.scene.changes:
+            plant.change_targets(c.what, c.target)  # a PlantError naming the valid targets, before anything runs
+            k = math.floor(c.at_s * control_hz + 0.5)
+            if 0 < k < n:
+                out.append((k, c))
+        return out
+
+    @staticmethod
+    def _apply_changes(changes: list, k0: int, loop: ClosedLoop) -> None:
+        """The changes due at tick ``k0`` (chunks are split there), applied between two ticks."""
+        due = [c for k, c in changes if k == k0]
+        for c in due:
+            loop.plant.apply_change(c.what, c.target, c.scale)
+        if due:
+            loop.refresh_model()
 
     def _check_windows(self, n_off: int, n_on: int, control_hz: float) -> None:
         """Before anything runs: the attenuation windows (half the shorter of the two windows, see
@@ -512,7 +535,11 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def _chunks(start: int, stop: int):
-    """(first tick, ticks) of the loop calls covering ticks start .. stop."""
-    for k0 in range(start, stop, _CHUNK_TICKS):
-        yield k0, min(_CHUNK_TICKS, stop - k0)
+def _chunks(start: int, stop: int, changes=()):
+    """(first tick, ticks) of the loop calls covering ticks start .. stop, split at the ticks of ``changes``
+    ((tick, change) pairs) so that a change is applied between two calls."""
+    cuts = sorted({k for k, _ in changes if start < k < stop})
+    edges = [start, *cuts, stop]
+    for a, b in itertools.pairwise(edges):
+        for k0 in range(a, b, _CHUNK_TICKS):
+            yield k0, min(_CHUNK_TICKS, b - k0)
