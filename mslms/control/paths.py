@@ -19,9 +19,35 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import signal as sps
 
 from ..core.validation import check_array, check_float, check_int
+
+
+@njit(cache=True, nogil=True)
+def _arx_simulate(a, b, u, e):
+    """e_k = -sum_i a_i e_{k-i} + sum_i b_i u_{k-i} from rest, into ``e`` (n, L): the recursion of
+    :meth:`ARXModel.simulate` (a (na, L, L), b (nb, L, M), u (n, M)), compiled (a per-sample loop)."""
+    na, nb = a.shape[0], b.shape[0]
+    L, M = e.shape[1], u.shape[1]
+    for k in range(u.shape[0]):
+        for r in range(L):
+            acc = 0.0
+            for i in range(1, na + 1):
+                if k - i >= 0:
+                    v = 0.0
+                    for j in range(L):
+                        v += a[i - 1, r, j] * e[k - i, j]
+                    acc -= v
+            for i in range(nb):
+                if k - i >= 0:
+                    v = 0.0
+                    for j in range(M):
+                        v += b[i, r, j] * u[k - i, j]
+                    acc += v
+            e[k, r] = acc
+
 
 _MAX_AUTO_TAPS = 4096
 
@@ -117,17 +143,10 @@ class ARXModel:
         """Noise-free response (n, L) to a drive record ``u`` (n, M) from rest."""
         u = check_array("u", u)
         u = u[:, None] if u.ndim == 1 else u
-        na, nb = self.a.shape[0], self.b.shape[0]
+        if u.shape[1] != self.n_act:
+            raise ValueError(f"u must have shape (n, M={self.n_act}), got {u.shape}")
         e = np.zeros((u.shape[0], self.n_err))
-        for k in range(u.shape[0]):
-            acc = np.zeros(self.n_err)
-            for i in range(1, na + 1):
-                if k - i >= 0:
-                    acc -= self.a[i - 1] @ e[k - i]
-            for i in range(nb):
-                if k - i >= 0:
-                    acc += self.b[i] @ u[k - i]
-            e[k] = acc
+        _arx_simulate(self.a, self.b, u, e)
         return e
 
     def impulse(self, n_taps: int) -> np.ndarray:
