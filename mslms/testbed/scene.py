@@ -448,42 +448,39 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     )
 
 
-def _changes(raw, where: str) -> tuple[Change, ...]:
-    """``[changes.NAME]`` tables, each checked (the target's name is checked against the model by the testbed),
-    in time order."""
+def _named_tables(raw, cls, section: str, keys: str, where: str) -> list:
+    """``[SECTION.NAME]`` tables as ``cls`` entries named NAME, each checked (``keys`` lists the valid keys
+    for the error messages)."""
     if not isinstance(raw, dict):
-        raise SceneError(f"{where}: [changes] must be a table of change tables ([changes.NAME]), got {raw!r}")
+        raise SceneError(f"{where}: [{section}] must be a table of [{section}.NAME] tables, got {raw!r}")
     out = []
     for name, table in raw.items():
         if not isinstance(table, dict):
-            raise SceneError(f"{where}: changes.{name} must be a table (at_s, what, target, scale)")
+            raise SceneError(f"{where}: {section}.{name} must be a table ({keys})")
         if "name" in table:
-            raise SceneError(f"{where}: unknown key changes.{name}.name; the table's own name is the change's name")
-        c = _section(Change, f"changes.{name}", table, where)
-        out.append(Change(**{**asdict(c), "name": name}))
-    return tuple(sorted(out, key=lambda c: c.at_s))
+            raise SceneError(f"{where}: unknown key {section}.{name}.name; the table's own name is its name")
+        entry = _section(cls, f"{section}.{name}", table, where)
+        out.append(cls(**{**asdict(entry), "name": name}))
+    return out
+
+
+def _changes(raw, where: str) -> tuple[Change, ...]:
+    """``[changes.NAME]`` tables in time order (the targets are checked against the model by the testbed)."""
+    changes = _named_tables(raw, Change, "changes", "at_s, what, target, scale", where)
+    return tuple(sorted(changes, key=lambda c: c.at_s))
 
 
 def _faults(raw, plant: PlantSection, where: str) -> tuple[Fault, ...]:
-    """``[faults.NAME]`` tables, each checked, its channel one of the plant's error sensors or actuators."""
-    if not isinstance(raw, dict):
-        raise SceneError(f"{where}: [faults] must be a table of fault tables ([faults.NAME]), got {raw!r}")
-    out = []
-    for name, table in raw.items():
-        if not isinstance(table, dict):
-            raise SceneError(f"{where}: faults.{name} must be a table (target, channel, kind, start_s, ...)")
-        if "name" in table:
-            raise SceneError(f"{where}: unknown key faults.{name}.name; the table's own name is the fault's name")
-        f = _section(Fault, f"faults.{name}", table, where)
-        f = Fault(**{**asdict(f), "name": name})
+    """``[faults.NAME]`` tables, each channel one of the plant's error sensors or actuators."""
+    faults = _named_tables(raw, Fault, "faults", "target, channel, kind, start_s, ...", where)
+    for f in faults:
         valid = plant.error_sensors if f.target == "sensor" else plant.actuators
         if f.channel not in valid:
             raise SceneError(
-                f"{where}: faults.{name}.channel = {f.channel!r} is invalid; must be one of the plant's "
+                f"{where}: faults.{f.name}.channel = {f.channel!r} is invalid; must be one of the plant's "
                 f"{'error_sensors' if f.target == 'sensor' else 'actuators'}: {', '.join(valid)}"
             )
-        out.append(f)
-    return tuple(out)
+    return tuple(faults)
 
 
 def _section(cls, name: str, raw: dict, where: str):
