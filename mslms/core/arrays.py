@@ -48,6 +48,10 @@ class NpyWriter:
         self._fh.write(rows.tobytes())
         self._rows += rows.shape[0]
 
+    def abort(self) -> None:
+        """Close the file without the check that every row was written (an interrupted run)."""
+        self._fh.close()
+
     def close(self) -> DiskArray:
         """Close the file (every row must have been written); the array for reading."""
         self._fh.close()

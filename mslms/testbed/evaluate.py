@@ -8,6 +8,8 @@ fundamental, so a mesh tone and its sidebands one shaft order apart do not leak 
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 
 from ..core.arrays import max_value, tail_rows
@@ -107,21 +109,7 @@ def summarize(r: SimResult) -> dict:
 def _faults(r: SimResult) -> dict | None:
     """What was injected (times from the start of the excited run, s) and what the controller did about each
     sensor (isolated, why, when); None for a scene without faults and without isolations."""
-    injected = [
-        {
-            k: v
-            for k, v in (
-                ("name", f.name),
-                ("target", f.target),
-                ("channel", f.channel),
-                ("kind", f.kind),
-                ("start_s", f.start_s),
-                ("end_s", f.end_s or None),
-                ("value", f.value),
-            )
-        }
-        for f in r.scene.active_faults
-    ]
+    injected = [asdict(f) | {"end_s": f.end_s or None} for f in r.scene.active_faults]
     sensors = []
     for h in r.sensor_health:
         sensors.append(

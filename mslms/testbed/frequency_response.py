@@ -33,7 +33,9 @@ LINEARIZE_EPS = 1e-3
 
 
 def transmissibility_paths(plant) -> list[tuple[str, str, int | None, str]]:
-    """(label, unit, output, input) of every transmissibility path of ``plant``.
+    """(label, unit, output, input) of every transmissibility path of ``plant`` (H1 in :mod:`.transmissibility`
+    and the exact methods here measure these): mesh force -> every load cell (a monitor sensor named ...force),
+    and gearbox end -> foot acceleration of a strut (monitor ``topN`` -> error ``footN``).
 
     ``output`` and ``input`` name channels as ``("monitor", i)`` / ``("error", i)``; ``input`` None means the
     mesh force itself.

@@ -96,6 +96,11 @@ class ClosedLoop:
         self.reset()
 
     @property
+    def ticks(self) -> int:
+        """Ticks run since :meth:`reset` (the clock of the injected faults)."""
+        return self._tick
+
+    @property
     def control_hz(self) -> float:
         return 1.0 / (self.plant.dt * self.divider)
 
@@ -189,7 +194,7 @@ class ClosedLoop:
         P = np.empty((n_mon, len(p.monitor_names)))
         n_w, size = 0, 0
         if weights_every > 0 and controller is not None:
-            lead = (weights_origin - 1 - t0) % weights_every  # local tick of the first snapshot
+            lead = _first_snapshot(t0, weights_every, weights_origin)
             n_w = 0 if lead >= n else (n - 1 - lead) // weights_every + 1
             size = np.size(controller.weights)
         W = np.empty((n_w, size))
@@ -206,7 +211,7 @@ class ClosedLoop:
         self._tick = t0 + n
         w_index = np.zeros(0, dtype=np.int64)
         if W.shape[0]:
-            lead = (weights_origin - 1 - t0) % weights_every
+            lead = _first_snapshot(t0, weights_every, weights_origin)
             w_index = t0 + lead + weights_every * np.arange(W.shape[0], dtype=np.int64)
         return LoopRecord(
             error=E, drive=drives[:n], computed=drives[D + 1 :], monitor=P, weights=W, weight_index=w_index
@@ -369,6 +374,11 @@ class ClosedLoop:
         if on_block is not None:
             on_block(n % 1024)
         return self._finish(n, drives, E, P, W, t0, w_every, w_origin)
+
+
+def _first_snapshot(t0: int, every: int, origin: int) -> int:
+    """Local tick of a call's first weight snapshot (global tick j snapshots when (j - origin + 1) % every == 0)."""
+    return (origin - 1 - t0) % every
 
 
 def _as_index(ix) -> np.ndarray:

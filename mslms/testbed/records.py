@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.arrays import DiskArray, NpyWriter
+from ..core.arrays import NpyWriter
 from ..plant import MujocoPlant
 from .loop import LoopRecord
 
@@ -90,10 +90,6 @@ class RunRecords:
         self._nw = 0
         self._off_error = None  # (a, b, rows): the error rows the watchdog reads, kept when on disk
 
-    @property
-    def nbytes(self) -> int:
-        return sum(8 * int(np.prod(s)) for s in self.shapes.values())
-
     @staticmethod
     def bytes_per_tick(plant: MujocoPlant, n_refs: int, record_divider: int) -> float:
         return 8.0 * (plant.n_err + plant.n_act + len(plant.monitor_names) / record_divider + n_refs + 2)
@@ -152,7 +148,7 @@ class RunRecords:
     def discard(self) -> None:
         """An interrupted run: close and remove what was written."""
         for w in self._writers.values():
-            w._fh.close()
+            w.abort()
         self._writers = {}
         if self._scratch is not None:
             self._scratch.remove()
@@ -161,6 +157,3 @@ class RunRecords:
         """The weight snapshots (n_w, *shape): in memory (they are read whole by the figures)."""
         w = np.asarray(self.weights)
         return w.reshape((w.shape[0], *shape))
-
-
-__all__ = ["DiskArray", "RunRecords"]

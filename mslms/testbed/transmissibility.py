@@ -16,6 +16,7 @@ import numpy as np
 from scipy import signal as sps
 
 from ..metrics import h1_frf
+from .frequency_response import linear_frf, stepped_sine, transmissibility_paths, worst_difference_db
 from .scene import TRANSMISSIBILITY_METHODS, Scene
 from .testbed import Testbed, at_ticks
 
@@ -55,39 +56,24 @@ def measure(scene: Scene, controlled: bool) -> dict:
     rec = loop.run(n, excitation=tb.excitation_input(plant, force), reference=reference, controller=ctrl)
     x = at_ticks(force, div)[n_conv:]
     sl = slice(n_conv, n)
-    out: dict = {"h": {}, "coherence": {}, "unit": {}}
-    forces = [i for i, s in enumerate(plant.monitor_names) if "force" in s]
-    if forces:
-        frf = h1_frf(x, rec.monitor[sl][:, forces], control_hz, nperseg=t.nperseg)
-        for j, i in enumerate(forces):
-            label = f"mesh->{plant.monitor_names[i]}"
-            out["h"][label], out["coherence"][label], out["unit"][label] = frf.h[:, j], frf.coherence[:, j], "N/N"
-        freq = frf.freq_hz
-    for li, foot in enumerate(plant.error_names):
-        top = foot.replace("foot", "top")
-        if top not in plant.monitor_names:
-            continue
-        i = plant.monitor_names.index(top)
-        frf = h1_frf(rec.monitor[sl][:, i], rec.error[sl][:, li], control_hz, nperseg=t.nperseg)
-        label = f"{top}->{foot}"
-        out["h"][label], out["coherence"][label], out["unit"][label] = (
-            frf.h[:, 0],
-            frf.coherence[:, 0],
-            "(m/s^2)/(m/s^2)",
-        )
-        freq = frf.freq_hz
-    if not out["h"]:
+    paths = transmissibility_paths(plant)
+    if not paths:
         raise ValueError(
             "no transmissibility path: the scene needs load cells (…_force) or gearbox-end "
             "accelerometers (top…) among plant.monitor_sensors"
         )
-    out["freq_hz"] = freq
+    records = {"monitor": rec.monitor[sl], "error": rec.error[sl]}
+    out: dict = {"h": {}, "coherence": {}, "unit": {}}
+    for source in dict.fromkeys(p[3] for p in paths):  # one H1 estimate per input, its paths' outputs as columns
+        group = [p for p in paths if p[3] == source]
+        x_in = x if source is None else records[source[0]][:, source[1]]
+        y = np.column_stack([records[kind][:, i] for _, _, (kind, i), _ in group])
+        frf = h1_frf(x_in, y, control_hz, nperseg=t.nperseg)
+        for j, (label, unit, _, _) in enumerate(group):
+            out["h"][label], out["coherence"][label], out["unit"][label] = frf.h[:, j], frf.coherence[:, j], unit
+    out["freq_hz"] = frf.freq_hz
     out["diverged"] = bool(ctrl is not None and ctrl.divergence is not None)
     return out
-
-
-def _magnitudes(h: dict, keep) -> dict:
-    return {label: np.abs(v[keep]).tolist() for label, v in h.items()}
 
 
 def transmissibility(scene: Scene, controller: str | None = None, method: str | None = None) -> dict:
@@ -100,8 +86,6 @@ def transmissibility(scene: Scene, controller: str | None = None, method: str | 
     linearisation: ``paths[label]["linear"]`` on the passive grid and ``passive_vs_linear_worst_db`` (for H1
     over the bins where the coherence is above 0.95).
     """
-    from .frequency_response import linear_frf, stepped_sine, worst_difference_db
-
     t = scene.transmissibility
     method = method or t.method
     if method not in TRANSMISSIBILITY_METHODS:

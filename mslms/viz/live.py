@@ -518,7 +518,7 @@ class LiveSim:
     def _health_line(self) -> str:
         """The faults active now (scene [faults]) and the sensors the controller has isolated, one line."""
         parts = []
-        t = self.loop._tick / self.control_hz  # the loop's tick count is the fault clock
+        t = self.loop.ticks / self.control_hz  # the loop's tick count is the fault clock
         for f in self.scene.active_faults:
             if f.start_s <= t and (not f.end_s or t < f.end_s):
                 parts.append(f"fault {f.name}: {f.channel} {f.kind}")
