@@ -20,6 +20,7 @@ import numpy as np
 
 from ..core.validation import check_array, check_float, check_int
 from . import kernels as K
+from .online import SCHEMES, OnlinePath, resized_fir
 from .paths import ARXModel, ControlPath
 
 
@@ -146,6 +147,9 @@ _STATE_SECTIONS = (
     K.S_PX,
     K.S_XO,
     K.S_XFO,
+    K.S_VH,
+    K.S_HW,
+    K.S_EO,
 )
 
 
@@ -165,6 +169,9 @@ class Controller:
         Drive limits (symmetric magnitude, or (low, high)); saturation freezes adaptation of that
         actuator and back-calculates MPSMC's input (anti-windup).
     watchdog : Watchdog, optional
+    online : OnlinePath, optional
+        Online identification of the path model with auxiliary noise (off by default); ``path`` is then
+        the initial model, which the controller goes on identifying while it runs.
     **params
         The algorithm's parameters (see ``cls.Params``).
     """
@@ -186,6 +193,7 @@ class Controller:
         model: ARXModel | None = None,
         limit=None,
         watchdog: Watchdog | None = None,
+        online: OnlinePath | None = None,
         **params,
     ):
         self.n_refs = check_int("n_refs", n_refs)
@@ -212,6 +220,18 @@ class Controller:
         self.filtered = bool(getattr(self.params, "filtered", False)) or (self.needs_path and self.ff_rule != K.FF_NONE)
         if self.filtered and path is None:
             raise ValueError(f"filtered=True for {self.name!r} needs a control-path model (path=...)")
+        self.online = online if online is not None else OnlinePath()
+        if not isinstance(self.online, OnlinePath):
+            raise ValueError(f"online must be an OnlinePath, got {type(self.online).__name__}")
+        if self.online.on:
+            if not self.uses_path_model:
+                raise ValueError(
+                    f"online path identification: {self.name!r} without a filtered reference uses no path model; "
+                    "set online_path = 'off' (or filtered=True)"
+                )
+            if path is None:
+                raise ValueError(f"online path identification for {self.name!r} needs an initial path model (path=...)")
+            self.path = ControlPath(fir=resized_fir(path.fir, self.online.taps))  # the exact ARX form no longer holds
         if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
             raise ValueError(
                 f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "
@@ -229,8 +249,10 @@ class Controller:
         M, R, L = self.n_act, self.n_refs, self.n_err
         p = self.params
         T = getattr(p, "taps", 1) if self.ff_rule != K.FF_NONE else 0
-        Ls = self.path.n_taps if self.filtered else 1
-        H = T + Ls - 1 if T else 0
+        on = self.online.on
+        Ls = self.path.n_taps if self.filtered or on else 1
+        th = self.online.cancel_taps if self.online.scheme == "cleaned" else 0
+        H = max(T + Ls - 1 if T else 0, th)  # the cancelling filter reads the reference history too
         design = self._design()
         self._design_arrays = design
         n = design[K.S_A].shape[0] if K.S_A in design else 0
@@ -251,6 +273,8 @@ class Controller:
         ib[K.I_NLINE] = k2 // 2
         ib[K.I_NREFMAX] = self.watchdog.window
         ib[K.I_HLTH] = int(self.watchdog.isolate_sensors)
+        ib[K.I_ONL] = SCHEMES.index(self.online.scheme)  # the order of K.ONL_*
+        ib[K.I_OSEED], ib[K.I_OTH], ib[K.I_OACT] = self.online.seed, th, 1
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         offsets[1:] = np.cumsum([math.prod(shape) for shape in K.section_shapes(ib)])
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
@@ -267,8 +291,13 @@ class Controller:
         par[K.P_FASTC], par[K.P_DRVLIM] = wd.fast_coef, wd.drive_limit
         par[K.P_STUCKN], par[K.P_RECOVN] = wd.stuck_samples, wd.recover_samples
         par[K.P_ISOLR] = 10.0 ** (wd.isolate_ratio_db / 10.0)
-        if self.filtered:
+        if self.filtered or on:
             self._section(K.S_SP)[:] = self.path.fir.ravel()
+        if on:
+            osp = self._section(K.S_OS)
+            for name, v in self.online.settings().items():
+                osp[getattr(K, "O_" + name)] = v
+            self._reset_online()
         for s, arr in design.items():
             self._section(s)[:] = np.ravel(arr)
         self._y = np.zeros(M)
@@ -331,11 +360,76 @@ class Controller:
         par[K.P_MSF] = par[K.P_MSREF] = 0.0
         for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF, K.I_NISO):
             self._ib[i] = 0
+        self._reset_online()
         hl = self._section(K.S_HL).reshape(-1, K.N_HL)
         ref = hl[:, K.H_REF].copy()  # the control-off levels the loop gave stay
         hl[:] = 0.0
         hl[:, K.H_LAST] = np.nan  # no reading yet: the first one cannot repeat it
         hl[:, K.H_REF] = ref
+
+    def _reset_online(self) -> None:
+        """Online identification back to its start: the initial model, the lowest noise level, no history."""
+        if not self.online.on:
+            return
+        self._section(K.S_SP)[:] = self.path.fir.ravel()
+        osp = self._section(K.S_OS)
+        osp[K.O_FIRST_STATE :] = 0.0
+        osp[K.O_G2] = self.online.min_gain2  # the initial model is trusted until the errors say otherwise
+        osp[K.O_MUS] = self.online.mu_min if self.online.scheme == "cleaned" else self.online.mu
+        osp[K.O_CSC] = 1.0
+        osp[K.O_S2] = float(np.sum(self.path.fir**2)) / self.n_err
+
+    @property
+    def uses_path_model(self) -> bool:
+        """Whether the path model acts on the control: a filtered reference or model-based feedback."""
+        return self.filtered or self.fb_law != K.FB_NONE
+
+    @property
+    def online_active(self) -> bool:
+        """Online identification is on and not paused."""
+        return self.online.on and bool(self._ib[K.I_OACT])
+
+    def set_online_active(self, active: bool) -> None:
+        """Pause (no noise, the model held as it is) or resume online identification (3D view's switch)."""
+        if not self.online.on:
+            raise ValueError(f"{self.name!r} was built without online path identification (online_path = 'off')")
+        self._ib[K.I_OACT] = int(bool(active))
+
+    def refresh_from_online(self) -> str | None:
+        """Redesign what the path model shapes beyond the filtered reference (which uses the online model at
+        once) from the model identified online: None when there is nothing to redesign, else "accepted" or
+        "rejected: WHY" (the old design stays).  Called by the simulation loop at a bounded rate."""
+        return None
+
+    def online_model(self) -> ControlPath | None:
+        """A copy of the path model as identified online so far, None without online identification."""
+        if not self.online.on:
+            return None
+        return ControlPath(fir=self._section(K.S_SP).reshape(self.path.fir.shape).copy())
+
+    def online_status(self) -> dict[str, float] | None:
+        """Online identification now: ``noise_v`` (rms per actuator, V), ``noise_db`` (power relative to the
+        full level), ``model_noise`` (the model's estimate of the noise's mean square at the sensors),
+        ``modelling_error`` and ``control_error`` (fast mean squares of f and e - Ŝ v, per sensor) with their
+        ``floors``, ``excess`` (ρ), ``step`` (normalised modelling step); None without online identification."""
+        if not self.online.on:
+            return None
+        o = self._section(K.S_OS)
+        g2 = float(o[K.O_G2]) if self.online_active else 0.0
+        return dict(
+            active=self.online_active,
+            noise_v=math.sqrt(g2) * self.online.noise_v,
+            noise_db=10.0 * math.log10(g2) if g2 > 0 else -math.inf,
+            model_noise=float(o[K.O_PSV]),
+            modelling_error=float(o[K.O_PF]),
+            control_error=float(o[K.O_PE]),
+            modelling_floor=float(o[K.O_FLF]),
+            control_floor=float(o[K.O_FLE]),
+            excess=float(o[K.O_RHO]),
+            modelling_excess=float(o[K.O_RHOF]),
+            control_step_scale=float(o[K.O_CSC]),
+            step=float(o[K.O_MUS]),
+        )
 
     def arm_watchdog(self, mean_square: float, per_sensor=None) -> None:
         """Give the watchdog the error level with control off (mean square per sensor, > 0).
@@ -422,6 +516,7 @@ class Controller:
             filtered=self.filtered,
             params=asdict(self.params),
             limits=None if self.limits is None else list(self.limits),
+            online=asdict(self.online) if self.online.on else None,
         )
 
     def __repr__(self) -> str:

@@ -29,7 +29,9 @@ I_K, I_NREF, I_NREFMAX = 15, 16, 17  # samples adapted, samples in the watchdog'
 I_PRED, I_PORD, I_HOR = 18, 19, 20  # MPSMC disturbance predictor: kind, order p, horizon N
 I_NLINE = 21  # MPSMC "lines" predictor: number of modelled lines K (oscillator state 2 K per sensor)
 I_HLTH, I_NISO = 22, 23  # sensor health monitoring on; sensors isolated now
-I_OFF = 24  # offsets of the float sections start here
+I_ONL, I_OSEED, I_OTH = 24, 25, 26  # online path identification: scheme, noise seed, cancelling-filter taps
+I_OACT = 27  # online identification active (1) or paused (0: no noise, the model held)
+I_OFF = 28  # offsets of the float sections start here
 
 # feedforward rules
 FF_NONE, FF_LMS, FF_NLMS, FF_SMLMS1 = 0, 1, 2, 3
@@ -39,6 +41,11 @@ FB_NONE, FB_SMC, FB_MPSMC = 0, 1, 2
 # a fixed linear predictor (coefficients set at design time), and the output-disturbance (parallel-model)
 # law with an oscillator bank at known lines (a different state: see the FB_MPSMC branch of ``_output``)
 PRED_HOLD, PRED_AR, PRED_FIXED, PRED_LINES = 0, 1, 2, 3
+# online control-path identification (:mod:`mslms.control.online`): off; Eriksson's (constant auxiliary
+# noise, the modelling error is the whole error less the model's noise estimate); "cleaned" (a cancelling
+# filter on the reference removes the disturbance and the control signal from the modelling error, the noise
+# power and the modelling step are scheduled on the modelling and control errors against their floors)
+ONL_OFF, ONL_ERIKSSON, ONL_CLEANED = 0, 1, 2
 
 # ---- float sections ------------------------------------------------------------------------------------
 #: The controller's state as typed views of ``fb``, one field per float section, in section order (the
@@ -77,6 +84,10 @@ State = namedtuple(
         "xfo",  # "lines": its filtered estimate (L, 2K)
         "hl",  # sensor health, one row per sensor (L, N_HL), health monitoring only
         "ec",  # the error as adapted on: isolated sensors read 0 (L,), health monitoring only
+        "vh",  # auxiliary noise history (M, Ls), online identification only
+        "hw",  # cancelling filter on the reference (L, R, Th), "cleaned" online identification only
+        "eo",  # the error less the model's estimate of the noise in it (L,), online identification only
+        "os",  # online identification settings and state (N_OS,)
     ],
 )
 (
@@ -111,6 +122,10 @@ State = namedtuple(
     S_XFO,
     S_HL,
     S_EC,
+    S_VH,
+    S_HW,
+    S_EO,
+    S_OS,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -127,6 +142,15 @@ N_PAR = 20
 # ---- sensor health (section S_HL, one row per sensor) -----------------------------------------------
 H_STATUS, H_REASON, H_STUCK, H_CLEAN, H_LAST, H_MS, H_REF, H_NISO, H_FIRST, H_CHANGE = range(10)
 N_HL = 10
+
+# ---- online identification (section S_OS): settings, then state ------------------------------------
+O_SIGMA, O_MUMAX, O_MUMIN, O_HMU, O_PC, O_RISE, O_BETA, O_G2MIN, O_KAPPA, O_DEAD, O_GC = range(11)
+O_HOLDN, O_EPS, O_IDN = 11, 12, 13  # settings: hold-off before the large step; irreducible share; its budget
+O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC, O_HOLD, O_PFS = range(14, 28)
+N_OS = 28
+SHARE_MIN = 0.2  # the least share of the modelling error the modelling step takes as the noise's
+PROJ_TRIGGER = 0.3  # |E[f ŝv]| / E[ŝv²] above this: the model is wrong along its own direction (> -10 dB)
+O_FIRST_STATE = O_G2
 #: why a sensor was isolated (H_REASON)
 SENSOR_REASONS = {1: "non-finite reading", 2: "stuck (the same reading repeated)", 3: "implausible level"}
 
@@ -153,6 +177,7 @@ DIV_REASONS = {
     5: "drive non-finite or ran away",
     6: "non-finite reference input",
     7: "every error sensor failed (all isolated)",
+    8: "the online control-path model ran away (non-finite)",
 }
 
 
@@ -168,6 +193,10 @@ def _shapes(ib):
     M, R, T, L, Ls, H = ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H]
     n = ib[I_N]
     lf = L if ib[I_FILT] != 0 else 0  # filtered-x histories
+    on = ib[I_ONL] != ONL_OFF
+    lsp = L if lf or on else 0  # the path model: filtered-x, or identified online
+    mo = M if on else 0
+    lc = L if ib[I_ONL] == ONL_CLEANED else 0
     smc = ib[I_FB] == FB_SMC
     lines = ib[I_PRED] == PRED_LINES  # output-disturbance law: its own gains, no increment-form state
     mk = M if n > 0 and not lines else 0
@@ -182,7 +211,7 @@ def _shapes(ib):
         (M, R, T),
         (R, H),
         (lf, M, R, T),
-        (lf, M, Ls),
+        (lsp, M, Ls),
         (L,),
         (M,),
         (M,),
@@ -209,7 +238,8 @@ def _shapes(ib):
         (ll, k2),
     )
     # two displays: CPython builds one this long as a list, which numba cannot type as a tuple
-    return head + ((lh, N_HL), (lh,))  # noqa: RUF005
+    tail = ((lh, N_HL), (lh,), (mo, Ls if on else 0), (lc, R if lc else 0, ib[I_OTH] if lc else 0))
+    return head + tail + ((L if on else 0,), (N_OS if on else 0,))
 
 
 @_jit
@@ -254,6 +284,10 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_XFO).reshape(sh[S_XFO]),
         _sec(ib, fb, S_HL).reshape(sh[S_HL]),
         _sec(ib, fb, S_EC),
+        _sec(ib, fb, S_VH).reshape(sh[S_VH]),
+        _sec(ib, fb, S_HW).reshape(sh[S_HW]),
+        _sec(ib, fb, S_EO),
+        _sec(ib, fb, S_OS),
     )
 
 
@@ -289,6 +323,43 @@ def _dot4(sp, l, m, rbuf, q, n):
     for i in range(n4, n):
         a0 += sp[l, m, i] * rbuf[q, i]
     return (a0 + a1) + (a2 + a3)
+
+
+_U30, _U27, _U31, _U11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_GOLD, _MIX1, _MIX2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+
+
+@_inline
+def _mix64(x):
+    """splitmix64's finaliser: a bijective scramble of a 64-bit counter (uint64 arithmetic wraps)."""
+    x = (x ^ (x >> _U30)) * _MIX1
+    x = (x ^ (x >> _U27)) * _MIX2
+    return x ^ (x >> _U31)
+
+
+@_inline
+def _unit(x):
+    """A uniform sample in (0, 1) from the top 53 bits of a scrambled counter."""
+    return (float(_mix64(x) >> _U11) + 0.5) * 1.1102230246251565e-16
+
+
+@_inline
+def _gauss(seed, k, m):
+    """A standard normal sample for sample ``k``, channel ``m`` of stream ``seed`` (Box-Muller on two counters).
+
+    Counter based: a function of (seed, k, m) alone, so a chunked run, a reset and a replay draw the very
+    same noise, and nothing but the seed is state.
+    """
+    base = np.uint64(seed) * _GOLD + np.uint64(k) * np.uint64(0x100000001B3) + np.uint64(m) * np.uint64(0x51ED27)
+    u1 = _unit(base)
+    u2 = _unit(base ^ _GOLD)
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(6.283185307179586 * u2)
+
+
+@_jit
+def auxiliary_noise(seed, k, m):
+    """:func:`_gauss` for Python: the unit auxiliary noise sample of actuator ``m`` at controller sample ``k``."""
+    return _gauss(seed, k, m)
 
 
 @_inline
@@ -435,11 +506,12 @@ def _output(cfg, ib, st, r, t, y_out):
     par, w, rbuf, xf, sp = st.par, st.w, st.rbuf, st.xf, st.sp
     y, yff, yfb, sat = st.y, st.yff, st.yfb, st.sat
 
-    if ff != FF_NONE:
+    if H > 0:  # the reference history: the feedforward's, and the cancelling filter's of online identification
         for q in range(R):
             for i in range(H - 1, 0, -1):
                 rbuf[q, i] = rbuf[q, i - 1]
             rbuf[q, 0] = r[t, q]
+    if ff != FF_NONE:
         if filt != 0:
             for l in range(L):
                 for m in range(M):
@@ -515,9 +587,19 @@ def _output(cfg, ib, st, r, t, y_out):
         for m in range(M):
             yfb[m] = 0.0
 
+    on = ib[I_ONL] != ONL_OFF and ib[I_OACT] != 0
+    if on:  # the auxiliary noise of online identification: pushed into its history, added to the drive
+        vh, osp = st.vh, st.os
+        g = np.sqrt(osp[O_G2]) * osp[O_SIGMA]
+        for m in range(M):
+            for i in range(Ls - 1, 0, -1):
+                vh[m, i] = vh[m, i - 1]
+            vh[m, 0] = g * _gauss(ib[I_OSEED], ib[I_K], m)
     lo, hi = par[P_LO], par[P_HI]
     for m in range(M):
         v = yff[m] + yfb[m]
+        if on:
+            v += st.vh[m, 0]
         sat[m] = 0.0
         if has_lim != 0:
             if v > hi:
@@ -537,7 +619,7 @@ def _output(cfg, ib, st, r, t, y_out):
         for m in range(M):
             u = yfb[m]
             if sat[m] != 0.0:  # anti-windup: remember the feedback input that was really applied
-                u = min(max(y[m] - yff[m], lo), hi)
+                u = min(max(y[m] - yff[m] - (st.vh[m, 0] if on else 0.0), lo), hi)
             U[m] = u
         if ib[I_PRED] == PRED_LINES:
             _lines_model_step(st, L, M, n, ib[I_NAE])
@@ -646,8 +728,8 @@ def _screen(ib, st, e, t):
 
 @_inline
 def _adapt_live(cfg, ib, st, e, t):
-    M, R, T, L, _, _, ff, filt, fbl, _, nae, _ = cfg
-    par, eprev = st.par, st.eprev
+    L = cfg[3]
+    par = st.par
     ms = 0.0
     for l in range(L):
         v = e[t, l]
@@ -670,10 +752,174 @@ def _adapt_live(cfg, ib, st, e, t):
         if typ < 0.0 or typ > par[P_GROWTH2]:
             _diverge(ib, st, 4)
             return
+    if (
+        ib[I_ONL] != ONL_OFF and ib[I_OACT] != 0
+    ):  # the controller adapts on the error less the model's estimate of the noise in it
+        if _online_model(cfg, ib, st, e, t):
+            eo = st.eo
+            _adapt_control(cfg, ib, st, eo.reshape((1, eo.shape[0])), 0)
+    else:
+        _adapt_control(cfg, ib, st, e, t)
 
+
+@_inline
+def _online_model(cfg, ib, st, e, t):
+    """Online identification of the path model ``sp`` (L, M, Ls) from the auxiliary noise history ``vh``.
+
+    Per sensor: ŝv_l = Σ_m sp_lm * v_m (the model's estimate of the noise at the sensor), eo_l = e_l - ŝv_l
+    (what the controller adapts on), and the modelling error f_l = eo_l (Eriksson) or f_l = eo_l - h_l · r
+    (``cleaned``: a cancelling filter ``hw`` on the reference history removes the disturbance and the control
+    signal, both correlated with the reference, so that the model adapts on the noise's share alone).  Both
+    filters take a normalised LMS step on f.  Isolated sensors (health monitoring) take no step.
+
+    ``cleaned`` schedules the noise: fast mean squares of f and eo against their floors (the lowest recent
+    level, which rises slowly) give ρ, the worst excess; the noise power is set so that the model's estimate
+    of the noise at the sensors is ``beta`` times the modelling-error floor, ``1 + kappa (ρ - dead)`` times
+    that once ρ passes the dead band, within [g2min, 1] of the full level; the modelling step follows the
+    noise power between its limits.  Returns False (and stops the controller, reason 8) when the model is
+    no longer finite.
+    """
+    M, R, _, L, Ls, _, _, _, _, _, _, _ = cfg
+    sp, vh, hw, eo, osp, rbuf, hl = st.sp, st.vh, st.hw, st.eo, st.os, st.rbuf, st.hl
+    cleaned = ib[I_ONL] == ONL_CLEANED
+    th = ib[I_OTH] if cleaned else 0
+    # NLMS normalisations, regularised: the noise history's power is at least what the present noise level
+    # gives (a history of a quieter noise, or one not yet full, would turn a normalised step into a huge one)
+    pv = 0.0
+    for m in range(M):
+        for i in range(Ls):
+            pv += vh[m, i] * vh[m, i]
+    pv = max(pv, M * Ls * osp[O_G2] * osp[O_SIGMA] * osp[O_SIGMA])
+    full = ib[I_K] >= Ls  # no step before the histories hold real samples
+    step = osp[O_MUS] / pv if pv > 0.0 and full else 0.0
+    pr = 0.0
+    for q in range(R):
+        for j in range(th):
+            pr += rbuf[q, j] * rbuf[q, j]
+    hstep = osp[O_HMU] / pr if pr > 0.0 and ib[I_K] >= th else 0.0
+    mf = me = msv = mfs = s2 = 0.0
+    nh = 0
+    for l in range(L):
+        sv = 0.0
+        for m in range(M):
+            sv += _dot4(sp, l, m, vh, m, Ls)
+        el = e[t, l] - sv
+        eo[l] = el
+        f = el
+        if cleaned:
+            acc = 0.0
+            for q in range(R):
+                for j in range(th):
+                    acc += hw[l, q, j] * rbuf[q, j]
+            f = el - acc
+        live = not (hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0)
+        if live:
+            nh += 1
+            mf += f * f
+            me += el * el
+            msv += sv * sv
+            mfs += f * sv
+            if cleaned:
+                gh = hstep * f
+                for q in range(R):
+                    for j in range(th):
+                        hw[l, q, j] += gh * rbuf[q, j]
+        g = step * f if live else 0.0
+        for m in range(M):
+            for i in range(Ls):
+                x = sp[l, m, i] + g * vh[m, i]
+                sp[l, m, i] = x
+                s2 += x * x
+    if not np.isfinite(s2):
+        _diverge(ib, st, 8)
+        return False
+    osp[O_S2] = s2 / L
+    if nh == 0:
+        return True
+    mf /= nh
+    me /= nh
+    msv /= nh
+    mfs /= nh
+    pc = osp[O_PC]
+    warm = osp[O_INIT] * pc < 2.0  # the fast mean squares settle over two time constants: floors follow them
+    if osp[O_INIT] == 0.0:
+        osp[O_PF], osp[O_PE], osp[O_PSV], osp[O_PFS] = mf, me, msv, mfs
+    else:
+        osp[O_PF] += pc * (mf - osp[O_PF])
+        osp[O_PE] += pc * (me - osp[O_PE])
+        osp[O_PSV] += pc * (msv - osp[O_PSV])
+        osp[O_PFS] += pc * (mfs - osp[O_PFS])
+    osp[O_INIT] += 1.0
+    # A floor that rose while the model is being re-identified would take the model's error for interference:
+    # during an excess the floors rise ten times slower.  The modelling error may exceed its floor by the
+    # share of the noise no model of this length and step gets rid of (its tail, its misadjustment):
+    # ``O_EPS`` times the model's noise estimate
+    rise = osp[O_RISE] if osp[O_RHO] <= osp[O_DEAD] else osp[O_RISE] ** 0.1
+    osp[O_FLF] = osp[O_PF] if warm else min(osp[O_PF], osp[O_FLF] * rise)
+    osp[O_FLE] = osp[O_PE] if warm else min(osp[O_PE], osp[O_FLE] * rise)
+    excess_f = osp[O_PF] - osp[O_EPS] * osp[O_PSV]
+    rhof = excess_f / osp[O_FLF] - 1.0 if osp[O_FLF] > 0.0 else 0.0
+    # a model wrong along its own direction (a gain error the controller tolerates, which the levels do not
+    # show): the modelling error correlates with the model's own noise estimate, E[f ŝv] = <S - Ŝ, Ŝ> σ²
+    if not warm and osp[O_PSV] > 0.0:
+        proj = abs(osp[O_PFS]) / osp[O_PSV]
+        rhof = max(rhof, (1.0 + osp[O_DEAD]) * (proj / PROJ_TRIGGER) ** 2 - 1.0)
+    rhoe = osp[O_PE] / osp[O_FLE] - 1.0 if osp[O_FLE] > 0.0 else 0.0
+    rho = max(rhof, rhoe)
+    osp[O_RHO], osp[O_RHOF] = rho, rhof
+    if cleaned:
+        dead = osp[O_DEAD]
+        g2min = osp[O_G2MIN]
+        unit = osp[O_SIGMA] * osp[O_SIGMA] * osp[O_S2]  # the model's noise power per sensor at the full level
+        # the noise goes up when either error rises above its floor: the plant (or the model) changed
+        target = osp[O_BETA] * osp[O_FLF] * (1.0 + osp[O_KAPPA] * max(rho - dead, 0.0))
+        g2t = target / unit if unit > 0.0 else 1.0
+        g2t = min(max(g2t, g2min), 1.0)
+        osp[O_G2] += osp[O_GC] * (g2t - osp[O_G2])
+        # the modelling step and the controller's own step follow the modelling error's excess alone: a large
+        # step only while the model is measurably wrong, and the controller slowed while it is (its gradient
+        # goes through that model)
+        # and in proportion to the noise's share of the modelling error: what is not the noise's is interference
+        # (the cancelling filter still converging, a burst), which a large step would write into the model
+        # A burst of the returning tones (the cancelling filter still converging after a change) would be
+        # written into the model at the lines (the update of a tonal error concentrates at its frequency): the
+        # step rises only once the excess has lasted the filter's settling time
+        # the identification's clock runs while the excess lasts and stops only once the controller moves again
+        # (a short dip under the dead band is not the end of an identification)
+        if rhof > dead:
+            osp[O_HOLD] += 1.0
+        elif osp[O_CSC] > 0.5:
+            osp[O_HOLD] = 0.0
+        if osp[O_HOLD] > osp[O_HOLDN] + osp[O_IDN]:
+            # the identification's budget is spent: what is left above the floors is the changed plant's new
+            # normal (a longer tail, the controller's residual), not model error; the floors restart there
+            osp[O_FLF] = max(osp[O_PF] - osp[O_EPS] * osp[O_PSV], 0.5 * osp[O_PF])
+            osp[O_FLE] = osp[O_PE]
+            osp[O_HOLD] = 0.0
+            rhof = 0.0
+        # Identify and control in turn: while the model is measurably wrong the controller stands still (a
+        # controller that moves changes the tones the cancelling filter must follow, and a tone it has not
+        # removed is learnt into the model at its frequency), and the large step waits for it to stand still
+        osp[O_CSC] += osp[O_GC] * ((0.0 if rhof > dead else 1.0) - osp[O_CSC])
+        still = osp[O_CSC] < 0.05 and osp[O_HOLD] > osp[O_HOLDN]
+        x = max(rhof - dead, 0.0) / (rhof + 1.0) if still else 0.0
+        # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
+        # extreme, would otherwise never learn)
+        share = max(min(1.0, osp[O_PSV] / osp[O_PF]) if osp[O_PF] > 0.0 else 0.0, SHARE_MIN)
+        osp[O_MUS] = (osp[O_MUMIN] + (osp[O_MUMAX] - osp[O_MUMIN]) * x) * share
+    return True
+
+
+@_inline
+def _adapt_control(cfg, ib, st, e, t):
+    """The controller's own adaptation (feedforward weights, sliding surface, MPSMC error state) on row ``e[t]``."""
+    M, R, T, L, _, _, ff, filt, fbl, _, nae, _ = cfg
+    par, eprev = st.par, st.eprev
     if ff != FF_NONE:
         w, rbuf, xf, sat = st.w, st.rbuf, st.xf, st.sat
         mu, alpha = par[P_MU], par[P_ALPHA]
+        if ib[I_ONL] == ONL_CLEANED and ib[I_OACT] != 0:  # slowed while the online model is measurably wrong
+            mu *= st.os[O_CSC]
         keep = 1.0 - mu * par[P_LEAK]
         wmax = 0.0
         for m in range(M):
@@ -953,6 +1199,8 @@ LOOP_GENERAL, LOOP_SISO_LMS, LOOP_SISO = 0, 1, 2
 
 @_inline
 def _block_loop(ib, par):
+    if ib[I_ONL] != ONL_OFF:  # online identification runs in the general loop only
+        return LOOP_GENERAL
     if ib[I_M] != 1 or ib[I_R] != 1 or ib[I_L] != 1 or ib[I_FF] == FF_NONE or ib[I_FB] != FB_NONE:
         return LOOP_GENERAL
     if ib[I_HLTH] != 0:  # sensor health screening runs in the general loop only

@@ -447,6 +447,10 @@ class _MPSMCBase(Controller):
         self.model = model
         if p.predictor == "lines":
             return self._design_lines(model)
+        return self._design_hold_ar(model)
+
+    def _design_hold_ar(self, model: ARXModel) -> dict[int, np.ndarray]:
+        p = self.params
         self.design = design_mpsmc(model, p.alpha, p.horizon, p.lam, p.input_leak)
         self._n_error_lags = self.design.n_error_lags
         d = self.design
@@ -457,6 +461,36 @@ class _MPSMCBase(Controller):
             pc[:, 0] = 1.0  # start from the hold: a constant disturbance is never adapted away from it
             arrays |= {K.S_KP: d.Kp, K.S_PC: pc}
         return arrays
+
+    def refresh_from_online(self):
+        """MPSMC's ARX model and gains redesigned from the online FIR model, installed only when the feedback
+        they give is predicted stable on that model (closed-loop spectral radius < 1) and the error state
+        keeps its size; the controller's state is kept."""
+        if not self.online_active:
+            return None
+        from .loop_analysis import controller_feedback, spectral_radius
+
+        p = self.params
+        online = self.online_model()
+        old = (self.design, self.model, self._n_error_lags, getattr(self, "_predictor_kind", K.PRED_HOLD))
+        try:
+            model = online.to_arx(p.na, p.nb)
+            self.model = model
+            arrays = self._design_lines(model) if p.predictor == "lines" else self._design_hold_ar(model)
+            sizes = {s: a.size for s, a in arrays.items() if s != K.S_PC}
+            if any(self._section(s).size != n for s, n in sizes.items()):
+                raise ValueError("the redesigned error state has another size")
+            rho = spectral_radius(online, controller_feedback(self))
+            if not rho < 1.0:
+                raise ValueError(f"predicted closed-loop spectral radius {rho:.4f} >= 1")
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self.design, self.model, self._n_error_lags, self._predictor_kind = old
+            return f"rejected: {exc}"
+        for s, a in arrays.items():
+            if s != K.S_PC:  # an adaptive predictor keeps what it learnt
+                self._section(s)[:] = np.ravel(a)
+        self._design_arrays = {**self._design_arrays, **arrays}
+        return "accepted"
 
     def _design_lines(self, model: ARXModel) -> dict[int, np.ndarray]:
         p = self.params

@@ -45,6 +45,14 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
     return frozenset(needs)
 
 
+def uses_path_model(cls: type[Controller], filtered: bool = False) -> bool:
+    """Whether controller class ``cls`` (with the ``filtered`` option as given) acts through a path model: a
+    filtered reference or model-based feedback (what online path identification can refresh)."""
+    from . import kernels as K
+
+    return cls.fb_law != K.FB_NONE or (cls.needs_path and cls.ff_rule != K.FF_NONE) or bool(filtered)
+
+
 def model_based(name: str) -> bool:
     """Whether controller ``name`` has model-based (MPSMC) feedback, whose loop ``mslms design`` analyses."""
     return "model" in controller_needs(get_controller(name))

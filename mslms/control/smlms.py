@@ -63,6 +63,17 @@ class SMLMS2(Controller):
     def _design(self):
         return {K.S_GAM: feedback_direction(self.path, self.n_act, self.n_err)}
 
+    def refresh_from_online(self):
+        """The feedback direction Γ from the online model's dominant tap block."""
+        if not self.online_active:
+            return None
+        try:
+            gam = feedback_direction(self.online_model(), self.n_act, self.n_err)
+        except ValueError as exc:
+            return f"rejected: {exc}"
+        self._section(K.S_GAM)[:] = gam.ravel()
+        return "accepted"
+
 
 def boundary_layer(s, gain: float, epsilon: float):
     """Eq. 40-41: -M sign(s) outside the layer |s| > epsilon, -(M/epsilon) s inside (continuous)."""

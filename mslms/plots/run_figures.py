@@ -398,7 +398,8 @@ def _weights(result, summary, path: Path) -> Path:
 
 
 def write_run_figures(result, summary: dict, out_dir) -> list[Path]:
-    """Write ``spectra.png``, ``switch_on.png``, ``drive.png`` and ``weights.png`` for one run.
+    """Write ``spectra.png``, ``switch_on.png``, ``drive.png`` and ``weights.png`` for one run, and
+    ``plant_change.png`` when its plant changes or it identifies its path online.
 
     Parameters
     ----------
@@ -412,11 +413,15 @@ def write_run_figures(result, summary: dict, out_dir) -> list[Path]:
     -------
     list of Path, the files written, in the order above.
     """
+    from .online_figures import write_plant_change_figure
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [
+    figures = [
         _spectra(result, summary, out / "spectra.png"),
         _switch_on(result, summary, out / "switch_on.png"),
         _drive(result, summary, out / "drive.png"),
         _weights(result, summary, out / "weights.png"),
     ]
+    changed = write_plant_change_figure(result, summary, out / "plant_change.png")
+    return figures + ([changed] if changed is not None else [])

@@ -15,6 +15,7 @@ import numpy as np
 from ..core.arrays import max_value, tail_rows
 from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
 from ..metrics.tones import ratio_db
+from .change_metrics import change_report, online_report, tone_track
 from .results import SimResult
 
 
@@ -90,12 +91,8 @@ def summarize(r: SimResult) -> dict:
         },
         "identification_fit_db": r.identification_fit_db,
         "faults": _faults(r),
-        "changes": [
-            {"name": c.name, "at_s": c.at_s, "what": c.what, "target": c.target or "all", "scale": c.scale}
-            for c in r.scene.changes
-            if c.at_s * r.control_hz < r.n_samples
-        ]
-        or None,
+        "changes": change_report(r, tone_track(r)) if r.scene.changes else None,
+        "online_path": online_report(r),
         "sim": {
             "physics_hz": r.physics_hz,
             "control_hz": r.control_hz,
@@ -164,6 +161,29 @@ def tone_table(summary: dict) -> str:
     lines.append(
         f"convergence time: {summary['convergence_time_s']} s;  real-time factor {summary['sim']['realtime_factor']}"
     )
+    for c in summary.get("changes") or []:
+        head = f"plant change {c['name']}: {c['what']} of {c['target']} x{c['scale']:g} at {c['at_s']:g} s"
+        if "worst_loss_db" in c:
+            back = c.get("recovered_after_s")
+            head += f"; worst loss {c['worst_loss_db']:.1f} dB at {c['after_at_s']:g} s; " + (
+                f"every referenced line >= {c['recovered_to_db']:g} dB at every sensor {back:g} s after it"
+                if back is not None
+                else f"the referenced lines never all came back to {c['recovered_to_db']:g} dB"
+            )
+        lines.append(head)
+    op = summary.get("online_path")
+    if op:
+        end = op["at_end"]
+        errs = ", ".join(f"{k} {_fmt(v)}" for k, v in end["modelling_error_db"].items())
+        cost = [v for v in end["noise_cost_db"].values() if v is not None]
+        lines.append(
+            f"online path identification ({op['scheme']}): model error at the end {errs} dB; noise "
+            f"{end['noise_v']:.3g} V, costing {max(cost):.2f} dB at worst at the sensors"
+            if cost
+            else f"online path identification ({op['scheme']}): model error at the end {errs} dB; noise "
+            f"{end['noise_v']:.3g} V (its cost at the sensors unknown: the model's noise estimate is not "
+            "below the error)"
+        )
     faults = summary.get("faults")
     if faults:
         for f in faults["injected"]:

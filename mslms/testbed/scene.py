@@ -13,12 +13,13 @@ import json
 import tomllib
 import types
 import typing
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..control.online import SCHEMES, OnlinePath
 from .resources import find_model, find_scene, shipped_scenes
 
 ENGINES = ("compiled", "python")
@@ -57,6 +58,12 @@ class SimSection:
                 err(k, getattr(self, k), ">= 0")
         if self.off_s <= 0:
             err("off_s", self.off_s, "> 0 (the control-off baseline is needed for attenuation)")
+        if self.settle_s > MAX_SETTLE_S:
+            # one mj_step call settles the plant, and MuJoCo counts its steps in a 32-bit int
+            err("settle_s", self.settle_s, f"<= {MAX_SETTLE_S:g} s (the slowest modes settle in well under 1 s)")
+
+
+MAX_SETTLE_S = 600.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -165,6 +172,18 @@ class ControllerSection:
     # fault tolerance: a failed error sensor (non-finite, stuck, implausible) is isolated and the controller
     # goes on with the others (mslms.control.base.Watchdog.isolate_sensors)
     isolate_sensors: bool = True
+    # online identification of the control path with auxiliary noise (mslms.control.online.OnlinePath): "off",
+    # "eriksson" or "cleaned"; the online_* keys are its settings (online_refresh_s: how often a model-based
+    # feedback, MPSMC's or the sliding-mode direction, is redesigned from the online model)
+    online_path: str = "off"
+    online_noise_v: float = 1.0
+    online_mu: float = 0.05
+    online_mu_min: float = 0.005
+    online_taps: int = 0
+    online_noise_floor_db: float = -3.0
+    online_trigger_db: float = 3.0
+    online_min_noise_db: float = -60.0
+    online_refresh_s: float = 0.25
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
     tuning: dict = field(default_factory=dict)
@@ -174,6 +193,32 @@ class ControllerSection:
             err("structure", self.structure, "multichannel or decentralized")
         if self.limit_v < 0:
             err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
+        if self.online_path not in SCHEMES:
+            err("online_path", self.online_path, " or ".join(SCHEMES))
+        if self.online_path != "off" and self.structure != "multichannel":
+            err("online_path", self.online_path, "'off' with structure = 'decentralized'")
+        if not self.online_refresh_s > 0:
+            err("online_refresh_s", self.online_refresh_s, "> 0")
+        try:
+            self.online_settings(0)
+        except ValueError as exc:  # "online.KEY must be VALID, got VALUE"
+            key, _, rest = str(exc).partition(" must be ")
+            key = "online_" + key.removeprefix("online.")
+            err(key, getattr(self, key, None), rest.rpartition(", got")[0] or rest)
+
+    def online_settings(self, seed: int) -> OnlinePath:
+        """The online identification settings of this section (the noise seeded by ``seed``)."""
+        return OnlinePath(
+            scheme=self.online_path,
+            noise_v=self.online_noise_v,
+            mu=self.online_mu,
+            mu_min=self.online_mu_min,
+            taps=self.online_taps,
+            noise_floor_db=self.online_noise_floor_db,
+            trigger_db=self.online_trigger_db,
+            min_noise_db=self.online_min_noise_db,
+            seed=seed,
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -356,15 +401,7 @@ class Scene:
         valid = {f.name for f in fields(CONTROLLERS[name].Params)} if name != "off" else set()
         tuned = self.controller.tuning.get(name, {})
         params = {k: v for k, v in self.controller.params.items() if k in valid} | tuned | params
-        ctrl = ControllerSection(
-            name=name,
-            structure=self.controller.structure,
-            limit_v=self.controller.limit_v,
-            filtered_reference=self.controller.filtered_reference,
-            isolate_sensors=self.controller.isolate_sensors,
-            params=params,
-            tuning=self.controller.tuning,
-        )
+        ctrl = replace(self.controller, name=name, params=params)
         _check_controller(ctrl, self.path or "<scene>")
         return Scene(**{**{f.name: getattr(self, f.name) for f in fields(self)}, "controller": ctrl})
 
@@ -538,6 +575,10 @@ def _coerce(tp, value, label: str):
     raise TypeError(f"unsupported scene field type {tp}")
 
 
+#: the keys of [controller] that are not the algorithm's own parameters
+_SECTION_KEYS = tuple(f.name for f in fields(ControllerSection) if f.name not in ("params", "tuning"))
+
+
 def _check_controller(c: ControllerSection, where: str) -> None:
     from ..control import CONTROLLERS
 
@@ -572,7 +613,7 @@ def _check_controller(c: ControllerSection, where: str) -> None:
         if k not in valid:
             raise SceneError(
                 f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
-                f"{', '.join(['name', 'structure', 'limit_v', 'filtered_reference', 'isolate_sensors', *valid])}"
+                f"{', '.join([*_SECTION_KEYS, *valid])}"
             )
     try:
         cls.Params(**c.params)

@@ -17,18 +17,20 @@ import shutil
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
 
 from ..control import Decentralized, Watchdog, controller_needs, get_controller, make_controller
+from ..control.registry import uses_path_model
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
 from . import records
 from .faults import LoopFaults
 from .identify import PathIdentification, identify_control_path, linearization_check
 from .loop import ClosedLoop
+from .online_track import OnlineTrack
 from .records import RunRecords
 from .results import SimResult
 from .scene import Scene, SceneError
@@ -185,8 +187,11 @@ class Testbed:
         tb._ident = self._ident
         return tb
 
-    def controller(self, limits=None):
+    def controller(self, limits=None, online_scheme: str | None = None):
         """The scene's controller on the identified path, or None for ``off``.
+
+        ``online_scheme`` overrides ``controller.online_path`` (the 3D view builds its controllers with online
+        identification and pauses it when the scene has it off, so that it can be switched on live).
 
         What a controller is given (the identified FIR path, the ARX model, the filtered-reference option) is
         what the registry says it needs; ``limits`` are the plant's drive limits unless the scene sets
@@ -212,6 +217,9 @@ class Testbed:
                 kw["model"] = idn.arx
             if "lines" in needs:
                 kw |= self.line_frequencies(idn.control_hz)
+            scheme = c.online_path if online_scheme is None else online_scheme
+            if scheme != "off" and uses_path_model(cls, kw.get("filtered", False)):
+                kw["online"] = replace(c.online_settings(self.scene.sim.seed), scheme=scheme)
             return make_controller(cls.name, self.n_refs, idn.path.n_act, idn.path.n_err, **kw)
 
         if c.structure == "decentralized":
@@ -285,9 +293,15 @@ class Testbed:
                 e_off = rec.error_rows(n_off // 2, n_off)
                 per_sensor = np.maximum(np.mean(e_off**2, axis=0), 1e-300)
                 ctrl.arm_watchdog(max(float(np.mean(e_off**2)), 1e-300), per_sensor)
-            for k0, m in _chunks(n_off, n, changes):
+            track = None
+            if getattr(ctrl, "online", None) is not None and ctrl.online.on:
+                track = OnlineTrack(ctrl, control_hz, n_off, self.scene.controller.online_refresh_s)
+            step = track.snapshot_ticks if track is not None else None
+            for k0, m in _chunks(n_off, n, changes, step):
                 self._apply_changes(changes, k0, loop)
-                self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
+                shaft = self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
+                if track is not None:
+                    track.after(k0 + m, shaft)
             if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
                 rec.add_weights(np.ravel(ctrl.weights)[None, :], np.array([n - 1], dtype=np.int64))
             rec.finish()
@@ -298,6 +312,16 @@ class Testbed:
             if bar is not None:
                 bar.close()
         loop_wall_s = time.perf_counter() - t_loop
+        online = None
+        if ctrl is not None and track is not None:
+            online = track.finish(
+                self._true_paths(changes, ident),
+                self.tachometer().orders,
+                self._order_labels(gen),
+                plant.error_names,
+                plant.actuator_names,
+            )
+        passive = self._passive_after(changes, n_off) if changes else None
         divergence = None if ctrl is None else ctrl.divergence
         weights = rec.weights_as(ctrl.weights.shape) if ctrl is not None else np.zeros((0, 0, 0, 0))
         return SimResult(
@@ -330,7 +354,67 @@ class Testbed:
             wall_s=time.perf_counter() - t_wall,
             loop_wall_s=loop_wall_s,
             sensor_health=_health(ctrl, plant.error_names, n_off),
+            online=online,
+            passive_after=passive,
         )
+
+    def _order_labels(self, gen: GearMeshGenerator) -> list[str]:
+        """The excitation line's label of each referenced shaft order (``NxShaft`` for a line it does not have)."""
+        f0 = self.scene.excitation.shaft_hz
+        lines = gen.lines()
+        out = []
+        for o in self.tachometer().orders:
+            hit = [ln.label for ln in lines if abs(ln.freq_hz - o * f0) <= 1e-9 * o * f0]
+            out.append(hit[0] if hit else f"{o:g}xShaft")
+        return out
+
+    def _changed_plant(self, changes: list, upto: int) -> MujocoPlant:
+        """A new plant of the scene with every change due at or before tick ``upto`` applied, settled."""
+        plant = self.plant(settle=False)
+        for k, c in changes:
+            if k <= upto:
+                plant.apply_change(c.what, c.target, c.scale)
+        plant.settle(self.scene.sim.settle_s)
+        return plant
+
+    def _true_paths(self, changes: list, ident: PathIdentification) -> list:
+        """(first tick, what, FIR) of the run's true control path: identified offline on the scene's plant,
+        then on the plant after each change (the online model is measured against these)."""
+        p = self.scene.plant
+        nominal = p.mass_scale == 1.0 and p.stiffness_scale == 1.0
+        first = ident if nominal else self.identify_on(self.loop(self.plant()))
+        out = [(0, "the scene's plant", first.path.fir)]
+        for k in sorted({k for k, _ in changes}):
+            names = ", ".join(c.name for kk, c in changes if kk == k)
+            idn = self.identify_on(self.loop(self._changed_plant(changes, k)))
+            out.append((k, f"the plant after {names}", idn.path.fir))
+        return out
+
+    def _passive_after(self, changes: list, n_off: int) -> dict:
+        """Per change (its name), the control-off amplitudes (n_lines, L) of the excitation's lines on the plant
+        as changed then, measured as the run's own baseline is (the second half of a control-off window of
+        ``n_off`` ticks, order-tracked): the passive level an attenuation after the change is taken against."""
+        from ..metrics import tone_amplitudes
+        from .evaluate import lines_under_nyquist
+
+        out = {}
+        for k in sorted({k for k, _ in changes}):
+            plant = self._changed_plant(changes, k)
+            loop = self.loop(plant)
+            gen = self.excitation(1.0 / plant.dt)
+            div = self.scene.sim.control_divider
+            block = gen.next(n_off * div)
+            seg = loop.run(n_off, excitation=self.excitation_input(plant, block.force_n))
+            err = seg.error[n_off - n_off // 2 :]
+            shaft = at_ticks(block.shaft_hz, div)[n_off - n_off // 2 :]
+            f0 = float(np.mean(shaft))
+            lines = [(ln.label, ln.freq_hz) for ln in gen.lines()]
+            orders = lines_under_nyquist(lines, self.scene.excitation.shaft_hz, f0, loop.control_hz)
+            amps = tone_amplitudes(err, np.array([o for _, o in orders]) * f0, loop.control_hz, fundamental_hz=f0)
+            for kk, c in changes:
+                if kk == k:
+                    out[c.name] = {label: amps[i].tolist() for i, (label, _) in enumerate(orders)}
+        return out
 
     def _change_ticks(self, plant: MujocoPlant, control_hz: float, n: int) -> list:
         """(tick, change) of the scene's plant changes inside the run, every target checked first."""
@@ -384,7 +468,9 @@ class Testbed:
         if reference is None:
             reference = self.references(block.shaft_angle_rad)
         _check_physics(loop.plant, k0, m, loop.control_hz)
-        rec.add(k0, seg, reference, at_ticks(block.force_n, div), at_ticks(block.shaft_hz, div))
+        shaft = at_ticks(block.shaft_hz, div)
+        rec.add(k0, seg, reference, at_ticks(block.force_n, div), shaft)
+        return float(shaft[-1])
 
     def _warn_fixed_lines(self) -> None:
         """One line on stderr when a controller predicts fixed lines in a scene whose shaft speed changes."""
@@ -535,10 +621,14 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def _chunks(start: int, stop: int, changes=()):
+def _chunks(start: int, stop: int, changes=(), step: int | None = None):
     """(first tick, ticks) of the loop calls covering ticks start .. stop, split at the ticks of ``changes``
-    ((tick, change) pairs) so that a change is applied between two calls."""
-    cuts = sorted({k for k, _ in changes if start < k < stop})
+    ((tick, change) pairs) so that a change is applied between two calls, and every ``step`` ticks from
+    ``start`` when given (online identification snapshots)."""
+    cuts = {k for k, _ in changes if start < k < stop}
+    if step:
+        cuts |= set(range(start + step, stop, step))
+    cuts = sorted(cuts)
     edges = [start, *cuts, stop]
     for a, b in itertools.pairwise(edges):
         for k0 in range(a, b, _CHUNK_TICKS):

@@ -204,6 +204,7 @@ class LiveSim:
             raise SceneError(f"unknown controller {self._name!r}; valid: {', '.join(self.controller_names)}")
         self.ctrl = None
         self.enabled = True
+        self.online: bool | None = None  # online identification switched by the user (None: as the scene says)
         self.paused = False
         self.speed = 1.0
         self.message = ""
@@ -338,6 +339,13 @@ class LiveSim:
                 self.ctrl.reset()
                 self._arm()
             self.message = f"control {'on' if self.enabled else 'off'}"
+        elif name == "online":
+            self.online = bool(value)
+            if self.ctrl is not None and getattr(self.ctrl, "online", None) is not None and self.ctrl.online.on:
+                self.ctrl.set_online_active(self.online)
+                self.message = f"online path identification {'on' if self.online else 'paused'}"
+            else:
+                self.message = f"{self._name} uses no path model: nothing to identify online"
         elif name == "shaft_hz":
             self.gen.set_shaft_hz(float(value))
             self.message = f"shaft speed {float(value):g} Hz"
@@ -373,7 +381,12 @@ class LiveSim:
             return
         keep = name == self.scene.controller.name and not params
         tb = self.testbed if keep else self.testbed.with_controller(name, **params)
-        ctrl = tb.controller(self.plant.drive_limits)
+        # online identification is always built in the view (cleaned when the scene has it off) and paused
+        # unless the scene or the user switched it on: the Control panel's switch then acts at once
+        scene_on = self.scene.controller.online_path != "off"
+        ctrl = tb.controller(self.plant.drive_limits, online_scheme=None if scene_on else "cleaned")
+        if getattr(ctrl, "online", None) is not None and ctrl.online.on:
+            ctrl.set_online_active(self.online if self.online is not None else scene_on)
         self.ctrl, self._name = ctrl, name
         self.params[name] = dict(params)
         self._arm()
@@ -526,6 +539,9 @@ class LiveSim:
         for name, h in zip(self.plant.error_names, health, strict=False):
             if h["isolated"]:
                 parts.append(f"{name} isolated ({h['reason']})")
+        st = self.ctrl.online_status() if self.ctrl is not None and hasattr(self.ctrl, "online_status") else None
+        if st is not None and st["active"]:
+            parts.append(f"online path identification: noise {st['noise_v']:.3g} V, excess {st['excess']:.2g}")
         return "; ".join(parts)
 
     def _attenuation(self, x, xo, lines, fs) -> np.ndarray:

@@ -147,6 +147,14 @@ class Panel:
             self.controller.on_update(self.on_controller)
             self.enabled = gui.add_checkbox("control on", True, disabled=not live)
             self.enabled.on_update(lambda _: src.command("enabled", self.enabled.value))
+            online = src.scene.controller.online_path != "off" if hasattr(src, "scene") else False
+            self.online = gui.add_checkbox(
+                "online path identification",
+                online,
+                disabled=not live,
+                hint="auxiliary noise identifies the control path while the controller runs",
+            )
+            self.online.on_update(lambda _: src.command("online", self.online.value))
             self.params_folder = gui.add_folder("parameters")
         with gui.add_folder("Excitation"):
             x = src.scene.excitation

@@ -1,0 +1,161 @@
+"""Metrics of a run whose plant changes, and of online path identification (``summary.json``).
+
+Attenuation after a change is taken against the passive level of the plant *as changed* (a control-off run
+of the changed plant, :meth:`Testbed._passive_after <mslms.testbed.testbed.Testbed>`), not against the
+run's own baseline: a heavier deck also changes what the struts pass without control, and that is not the
+controller's doing.  Levels over time are order-tracked tone amplitudes in windows of two shaft
+revolutions, every ``HOP_REVS`` revolutions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.arrays import tail_rows
+from ..metrics import tone_amplitudes
+from ..metrics.tones import ratio_db
+from ..signals.gearmesh import mesh_orders
+from .results import SimResult
+
+RECOVERED_DB = 30.0  # a referenced tone is back when every foot has this much attenuation
+SETTLE_AFTER_S = 2.0  # the "after" attenuation of a change is measured this long after it
+WINDOW_REVS = 2  # tone windows: whole shaft revolutions (the sidebands are one shaft order apart)
+HOP_REVS = 1
+
+
+def referenced_lines(r: SimResult) -> list[tuple[str, float]]:
+    """(label, shaft order) of the lines the tachometer references (the feedforward's targets)."""
+    ref = r.scene.reference
+    orders = list(mesh_orders(r.scene.excitation.teeth, tuple(ref.harmonics))) + list(ref.shaft_orders)
+    f0 = r.scene.excitation.shaft_hz
+    out = []
+    for o in orders:
+        hit = [lab for lab, f in r.lines if abs(f - o * f0) <= 1e-9 * o * f0]
+        if hit and o * f0 < 0.5 * r.control_hz:
+            out.append((hit[0], float(o)))
+    return out
+
+
+def _amplitudes(r: SimResult, a: int, b: int, orders: np.ndarray) -> np.ndarray:
+    """Tone amplitudes (n_lines, L) of the error in samples a .. b, order-tracked at their mean speed."""
+    f0 = float(np.mean(r.shaft_hz[a:b]))
+    return tone_amplitudes(np.asarray(r.error[a:b]), orders * f0, r.control_hz, fundamental_hz=f0)
+
+
+def _passive(r: SimResult, orders: np.ndarray, labels: list[str], k: int) -> np.ndarray:
+    """The control-off amplitudes (n_lines, L) of the plant as it was at sample ``k``."""
+    off = slice(r.n_off - r.n_off // 2, r.n_off)
+    base = _amplitudes(r, off.start, off.stop, orders)
+    last = None
+    for c in r.scene.changes:
+        if round(c.at_s * r.control_hz) <= k and r.passive_after and c.name in r.passive_after:
+            last = c.name
+    if last is None:
+        return base
+    known = r.passive_after[last]
+    return np.array([known[lab] if lab in known else base[i] for i, lab in enumerate(labels)])
+
+
+def tone_track(r: SimResult) -> dict | None:
+    """The referenced lines' attenuation over the on window: ``time_s`` (window ends), ``labels`` and
+    ``attenuation_db`` (n_t, n_lines, L), each against the passive level of the plant of its time."""
+    lines = referenced_lines(r)
+    if not lines or r.n_samples <= r.n_off:
+        return None
+    labels = [lab for lab, _ in lines]
+    orders = np.array([o for _, o in lines])
+    rev = r.control_hz / r.scene.excitation.shaft_hz
+    w, hop = max(2, round(WINDOW_REVS * rev)), max(1, round(HOP_REVS * rev))
+    ends = list(range(r.n_off + w, r.n_samples + 1, hop))
+    att = [ratio_db(_passive(r, orders, labels, b - 1), _amplitudes(r, b - w, b, orders), 1e-12) for b in ends]
+    return {"time_s": [b / r.control_hz for b in ends], "labels": labels, "attenuation_db": np.array(att)}
+
+
+def change_report(r: SimResult, track: dict | None) -> list[dict] | None:
+    """Per plant change: the referenced lines' attenuation just before it and ``SETTLE_AFTER_S`` after it
+    (each against its own passive level), the worst loss, and when every referenced line was back to
+    ``RECOVERED_DB`` at every foot (and stayed there until the next change or the end)."""
+    fs = r.control_hz
+    changes = [c for c in r.scene.changes if c.at_s * fs < r.n_samples]
+    if not changes:
+        return None
+    out = []
+    times = np.array(track["time_s"]) if track else np.zeros(0)
+    for i, c in enumerate(changes):
+        entry = {"name": c.name, "at_s": c.at_s, "what": c.what, "target": c.target or "all", "scale": c.scale}
+        if track is not None and c.at_s > r.n_off / fs:
+            nxt = changes[i + 1].at_s if i + 1 < len(changes) else math.inf
+            att = track["attenuation_db"]
+            before = np.nonzero(times <= c.at_s)[0]
+            after_t = min(c.at_s + SETTLE_AFTER_S, r.n_samples / fs, nxt)
+            after = np.nonzero((times > c.at_s) & (times <= after_t + 1e-9))[0]
+            if before.size and after.size:
+                ab, aa = att[before[-1]], att[after[-1]]
+                entry["attenuation_before_db"] = _per_line(track["labels"], r.error_names, ab)
+                entry["attenuation_after_db"] = _per_line(track["labels"], r.error_names, aa)
+                entry["after_at_s"] = round(float(times[after[-1]]), 4)
+                entry["worst_loss_db"] = round(float(np.max(ab - aa)), 2)
+            ok = np.all(att >= RECOVERED_DB, axis=(1, 2))
+            seg = np.nonzero((times > c.at_s) & (times < nxt))[0]
+            rec = None
+            for j in seg[::-1]:  # the first window from which every later one of the segment is good
+                if not ok[j]:
+                    break
+                rec = j
+            entry["recovered_to_db"] = RECOVERED_DB
+            entry["recovered_after_s"] = None if rec is None else round(float(times[rec] - c.at_s), 4)
+        out.append(entry)
+    return out
+
+
+def online_report(r: SimResult) -> dict | None:
+    """Online identification in ``summary.json``: its record over time (model error at the referenced lines,
+    noise level, the model's estimate of the noise at the sensors), the end values, and what the noise
+    costs at each foot at the end: 10 log10(P_e / (P_e - P_v)) over the final steady window, P_v the model's
+    estimate of the noise's mean square at that foot (exact when the model is)."""
+    o = r.online
+    if not o:
+        return None
+    me = o["modelling_error_db"]
+    mat = np.array(me["matrix"])  # (n_snap, n_lines)
+    w = min(r.n_off // 2, (r.n_samples - r.n_off) // 2)
+    e_end = tail_rows(r.error, r.n_samples - w)
+    pe = np.mean(np.asarray(e_end) ** 2, axis=0)
+    cost = {}
+    for j, s in enumerate(r.error_names):
+        pv = o["final_model_noise_ms"].get(s)
+        cost[s] = None if pv is None or not pv < pe[j] else round(10.0 * math.log10(pe[j] / (pe[j] - pv)), 3)
+    vals = np.array(me["values"])  # (n_snap, n_lines, L * M)
+    return {
+        "scheme": o["scheme"],
+        "noise_v_full": o["noise_v_full"],
+        "at_end": {
+            "modelling_error_db": dict(zip(me["lines"], np.round(mat[-1], 2).tolist(), strict=True)),
+            "worst_path_error_db": dict(zip(me["lines"], np.round(np.max(vals[-1], axis=1), 2).tolist(), strict=True)),
+            "noise_v": o["noise_v"][-1],
+            "noise_at_sensors_rms": o["model_noise_rms"][-1],
+            "noise_cost_db": cost,
+        },
+        "refreshes": o["refreshes"],
+        "true_paths": o["true_paths"],
+        "over_time": {
+            "time_s": o["time_s"],
+            "noise_v": o["noise_v"],
+            "noise_at_sensors_rms": o["model_noise_rms"],
+            "modelling_error_rms": o["modelling_error_rms"],
+            "control_error_rms": o["control_error_rms"],
+            "modelling_error_db": {"lines": me["lines"], "matrix": me["matrix"]},
+        },
+        "paths_over_time_db": me,
+    }
+
+
+def _per_line(labels, sensors, att) -> dict:
+    return {lab: {s: _f(att[i, j]) for j, s in enumerate(sensors)} for i, lab in enumerate(labels)}
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return round(x, 2) if math.isfinite(x) else None

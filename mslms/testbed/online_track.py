@@ -1,0 +1,117 @@
+"""What a run records of online control-path identification, and what it is measured against.
+
+During the on window the testbed stops the loop every ``SNAPSHOT_S`` and keeps the model identified online
+so far and the controller's online state (noise level, the model's estimate of the noise at the sensors,
+the modelling and control errors against their floors); every ``refresh_s`` it asks the controller to
+redesign its model-based parts (MPSMC's gains, the sliding-mode direction) from the online model.  After
+the run each snapshot is compared with the true path of the plant as it was then: the path identified
+offline (white-noise probe, :func:`~mslms.testbed.identify.identify_control_path`) on the scene's plant,
+and again on the plant with the changes applied, settled anew.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control.online import matrix_error_db, modelling_error_db
+
+SNAPSHOT_S = 0.05  # model snapshots per second: 20 (a 64-tap 4 x 4 model is 8 KiB)
+
+
+class OnlineTrack:
+    """Snapshots of a controller's online identification during a run.
+
+    Parameters
+    ----------
+    ctrl : Controller
+        Built with online identification (``ctrl.online.on``).
+    control_hz : float
+    n_off : int
+        Control samples before switch-on (snapshot times are counted from the start of the excited run).
+    refresh_s : float
+        Seconds between two redesigns of the model-based parts.
+    """
+
+    def __init__(self, ctrl, control_hz: float, n_off: int, refresh_s: float):
+        self.ctrl = ctrl
+        self.control_hz = control_hz
+        self.n_off = n_off
+        self.snapshot_ticks = max(1, round(SNAPSHOT_S * control_hz))
+        self.refresh_ticks = max(1, round(refresh_s * control_hz))
+        self._next_refresh = n_off + self.refresh_ticks
+        self.ticks: list[int] = []
+        self.models: list[np.ndarray] = []
+        self.status: list[dict] = []
+        self.shaft_hz: list[float] = []
+        self.refreshes: list[tuple[int, str]] = []
+
+    def after(self, tick: int, shaft_hz: float) -> None:
+        """The loop has run up to (not including) global tick ``tick``: snapshot, and redesign when due."""
+        if tick >= self._next_refresh and not self.ctrl.diverged:
+            outcome = self.ctrl.refresh_from_online()
+            if outcome is not None:
+                self.refreshes.append((tick, outcome))
+            self._next_refresh += self.refresh_ticks * max(
+                1, math.ceil((tick - self._next_refresh + 1) / self.refresh_ticks)
+            )
+        self.ticks.append(tick)
+        self.models.append(self.ctrl.online_model().fir)
+        self.status.append(self.ctrl.online_status())
+        self.shaft_hz.append(float(shaft_hz))
+
+    def finish(self, true_paths: list[tuple[int, str, np.ndarray]], orders, labels, error_names, actuator_names):
+        """The run's ``online`` record (JSON-ready).
+
+        Parameters
+        ----------
+        true_paths : list of (first tick, what, fir (L, M, n))
+            The plant's true path from each tick on (the scene's plant, then after each change).
+        orders, labels : sequence
+            Shaft orders and labels of the referenced lines the modelling error is evaluated at.
+        """
+        o = self.ctrl.online
+        fs = self.control_hz
+        errs, mats = [], []
+        for tick, fir, f_shaft in zip(self.ticks, self.models, self.shaft_hz, strict=True):
+            true = [p for p in true_paths if p[0] <= tick][-1][2]
+            errs.append(modelling_error_db(fir, true, np.asarray(orders) * f_shaft, fs))
+            mats.append(matrix_error_db(fir, true, np.asarray(orders) * f_shaft, fs))
+        errs = np.array(errs)  # (n_snap, n_lines, L, M)
+        L, M = len(error_names), len(actuator_names)
+        st = self.status
+        last = self.models[-1] if self.models else None
+        g2 = (st[-1]["noise_v"] / o.noise_v) ** 2 if st else 0.0
+        per_sensor = (g2 * o.noise_v**2 * np.sum(last**2, axis=(1, 2))).tolist() if last is not None else [None] * L
+        accepted = [t for t, x in self.refreshes if x == "accepted"]
+        rejected = [(t, x) for t, x in self.refreshes if x != "accepted"]
+        return {
+            "scheme": o.scheme,
+            "noise_v_full": o.noise_v,
+            "time_s": [round(t / fs, 6) for t in self.ticks],
+            "noise_v": [_r(s["noise_v"]) for s in st],
+            "model_noise_rms": [_r(math.sqrt(max(s["model_noise"], 0.0))) for s in st],
+            "modelling_error_rms": [_r(math.sqrt(max(s["modelling_error"], 0.0))) for s in st],
+            "control_error_rms": [_r(math.sqrt(max(s["control_error"], 0.0))) for s in st],
+            "excess": [_r(s["excess"]) for s in st],
+            "modelling_step": [_r(s["step"]) for s in st],
+            "control_step_scale": [_r(s["control_step_scale"]) for s in st],
+            "final_model_noise_ms": dict(zip(error_names, per_sensor, strict=True)),
+            "modelling_error_db": {
+                "lines": list(labels),
+                "paths": [f"{e}<-{a}" for e in error_names for a in actuator_names],
+                "values": np.round(errs.reshape(len(self.ticks), len(labels), L * M), 2).tolist(),
+                "matrix": np.round(np.array(mats).reshape(len(self.ticks), len(labels)), 2).tolist(),
+            },
+            "true_paths": [{"from_s": round(t / fs, 6), "identified_on": what} for t, what, _ in true_paths],
+            "refreshes": {
+                "accepted": len(accepted),
+                "rejected": len(rejected),
+                "last_rejection": None if not rejected else f"{rejected[-1][0] / fs:.3f} s: {rejected[-1][1]}",
+            },
+        }
+
+
+def _r(x: float, digits: int = 6) -> float | None:
+    return round(float(x), digits) if math.isfinite(x) else None

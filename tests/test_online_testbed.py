@@ -1,0 +1,129 @@
+"""Online path identification wired through the testbed: scene keys, run records, summary, figure, view.
+
+Oracles: on the bench (one strut) the piezo stack loses half its gain (the path halves: the old model is
+0 dB wrong against it, closed form), and the model identified online
+ends close to the path identified offline on the changed plant (the truth the summary measures against),
+while the model the run started with does not; a fixed-model run has no online record; the record's
+snapshots come every 50 ms of the on window; the result file keeps it; bad settings are one-line errors.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mslms.cli import main
+from mslms.control.online import matrix_error_db
+from mslms.testbed.results import SimResult
+from mslms.testbed.scene import SceneError, load_scene
+from mslms.testbed.testbed import Testbed
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = REPO / "scenes" / "bench_strut.toml"
+CHANGE = [
+    ("changes.soft.at_s", 1.0),
+    ("changes.soft.what", "actuator_gain"),
+    ("changes.soft.target", "piezo"),
+    ("changes.soft.scale", 0.5),
+]
+BASE = [
+    ("sim.off_s", 0.5),
+    ("sim.on_s", 2.0),
+    ("sim.settle_s", 0.3),
+    ("identification.duration_s", 1.0),
+    ("controller.online_path", "cleaned"),
+    ("controller.online_mu", 0.5),
+    *CHANGE,
+]
+
+
+@pytest.fixture(scope="module")
+def bench_run():
+    tb = Testbed(load_scene(BENCH, BASE))
+    return tb, tb.run()
+
+
+def test_the_online_model_ends_near_the_changed_plants_path(bench_run):
+    tb, r = bench_run
+    o = r.online
+    assert o is not None and o["scheme"] == "cleaned"
+    assert [p["from_s"] for p in o["true_paths"]] == [0.0, 1.0]
+    # the offline truth after the change, identified here independently of the run's own record
+    plant = tb._changed_plant([(round(1.0 * r.control_hz), tb.scene.changes[0])], round(1.0 * r.control_hz))
+    truth = tb.identify_on(tb.loop(plant)).path.fir
+    lines = np.array([250.0, 500.0])
+    start = matrix_error_db(tb.identification.path.fir, truth, lines, r.control_hz)
+    end = np.array(o["modelling_error_db"]["matrix"][-1])
+    assert np.allclose(start, 0.0, atol=0.5), start  # |S - 2 S| / |S| = 1 with S the halved path
+    # the offline model is 0 dB wrong after the change; the online one is re-identified to well below that
+    assert np.all(end < start - 10.0), (start, end)
+
+
+def test_snapshots_every_50_ms_of_the_on_window(bench_run):
+    _, r = bench_run
+    t = np.array(r.online["time_s"])
+    assert t[0] == pytest.approx(0.55) and np.allclose(np.diff(t), 0.05)
+    assert len(r.online["noise_v"]) == len(t) == len(r.online["modelling_error_db"]["matrix"])
+
+
+def test_the_summary_reports_the_change_and_the_online_model(bench_run, tmp_path):
+    _, r = bench_run
+    from mslms.testbed.evaluate import summarize, tone_table
+
+    s = summarize(r)
+    (c,) = s["changes"]
+    assert c["name"] == "soft" and set(c["attenuation_before_db"]) == {"1xGM", "2xGM"}
+    assert "worst_loss_db" in c and "recovered_after_s" in c
+    assert set(s["online_path"]["at_end"]["noise_cost_db"]) == {"foot_force:z"}
+    assert "plant change soft" in tone_table(s) and "online path identification (cleaned)" in tone_table(s)
+    r.save(tmp_path)
+    back = SimResult.load(tmp_path)
+    assert back.online == json.loads(json.dumps(r.online)) and back.passive_after == r.passive_after
+
+
+def test_a_fixed_model_run_has_no_online_record_and_the_cli_writes_the_figure(tmp_path):
+    sets = [f"{k}={v}" for k, v in BASE if k != "controller.online_path"] + ["controller.online_path=off"]
+    args = ["run", str(BENCH), "--out", str(tmp_path / "r"), "--no-progress"]
+    for x in sets:
+        args += ["--set", x]
+    assert main(args) == 0
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["online_path"] is None and s["changes"][0]["name"] == "soft"
+    assert (tmp_path / "r" / "plant_change.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "match"),
+    [
+        ("controller.online_path", "kalman", "online_path = 'kalman' is invalid; must be off or eriksson or cleaned"),
+        ("controller.online_mu", 2.5, r"online_mu = 2.5 is invalid; must be in \(0, 2\)"),
+        ("controller.online_noise_v", 0.0, "online_noise_v = 0.0 is invalid"),
+        ("controller.online_refresh_s", -1.0, "online_refresh_s = -1.0 is invalid"),
+    ],
+)
+def test_bad_online_settings_are_one_line_errors(key, value, match):
+    with pytest.raises(SceneError, match=match):
+        load_scene(BENCH, [(key, value)])
+
+
+def test_online_on_a_controller_without_a_path_model_is_left_off():
+    tb = Testbed(load_scene(BENCH, [("controller.online_path", "cleaned")]).with_controller("lms", mu=1e-6))
+    ctrl = tb.controller()
+    assert not ctrl.online.on  # plain LMS acts through no path model: nothing to identify
+
+
+def test_the_view_switches_online_identification(tmp_path):
+    from mslms.viz.live import LiveSim
+
+    scene = load_scene(BENCH, [("sim.settle_s", 0.05), ("identification.duration_s", 0.3)])
+    live = LiveSim(scene, shadow=False)
+    assert live.ctrl.online.on and not live.ctrl.online_active  # built for the switch, paused: the scene has it off
+    live.command("online", True)
+    live.step()
+    assert live.ctrl.online_active and "online path identification" in live.snapshot().health
+    live.command("online", False)
+    live.step()
+    assert not live.ctrl.online_active
