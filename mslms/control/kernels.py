@@ -147,7 +147,8 @@ N_HL = 10
 O_SIGMA, O_MUMAX, O_MUMIN, O_HMU, O_PC, O_RISE, O_BETA, O_G2MIN, O_KAPPA, O_DEAD, O_GC = range(11)
 O_HOLDN, O_EPS, O_IDN = 11, 12, 13  # settings: hold-off before the large step; irreducible share; its budget
 O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC, O_HOLD, O_PFS = range(14, 28)
-N_OS = 28
+O_STILL, O_SETTLE, O_BUD = 28, 29, 30
+N_OS = 31
 SHARE_MIN = 0.2  # the least share of the modelling error the modelling step takes as the noise's
 PROJ_TRIGGER = 0.3  # |E[f ŝv]| / E[ŝv²] above this: the model is wrong along its own direction (> -10 dB)
 O_FIRST_STATE = O_G2
@@ -884,29 +885,43 @@ def _online_model(cfg, ib, st, e, t):
         # A burst of the returning tones (the cancelling filter still converging after a change) would be
         # written into the model at the lines (the update of a tonal error concentrates at its frequency): the
         # step rises only once the excess has lasted the filter's settling time
-        # the identification's clock runs while the excess lasts and stops only once the controller moves again
-        # (a short dip under the dead band is not the end of an identification)
+        # two clocks: the budget of an identification runs while the excess lasts and stops only once the
+        # controller moves again for good (a short dip under the dead band does not end an identification);
+        # the hold-off restarts whenever the controller moved at all (its tones changed: the cancelling filter
+        # must settle again before the large step)
         if rhof > dead:
-            osp[O_HOLD] += 1.0
+            osp[O_BUD] += 1.0
         elif osp[O_CSC] > 0.5:
-            osp[O_HOLD] = 0.0
-        if osp[O_HOLD] > osp[O_HOLDN] + osp[O_IDN]:
+            osp[O_BUD] = 0.0
+        osp[O_HOLD] = osp[O_HOLD] + 1.0 if osp[O_CSC] < 0.05 else 0.0
+        if osp[O_BUD] > osp[O_HOLDN] + osp[O_IDN]:
             # the identification's budget is spent: what is left above the floors is the changed plant's new
             # normal (a longer tail, the controller's residual), not model error; the floors restart there
             osp[O_FLF] = max(osp[O_PF] - osp[O_EPS] * osp[O_PSV], 0.5 * osp[O_PF])
             osp[O_FLE] = osp[O_PE]
-            osp[O_HOLD] = 0.0
+            osp[O_BUD] = 0.0
             rhof = 0.0
         # Identify and control in turn: while the model is measurably wrong the controller stands still (a
         # controller that moves changes the tones the cancelling filter must follow, and a tone it has not
         # removed is learnt into the model at its frequency), and the large step waits for it to stand still
-        osp[O_CSC] += osp[O_GC] * ((0.0 if rhof > dead else 1.0) - osp[O_CSC])
+        # (while the model is held after an identification the controller moves whatever the modelling error
+        # says: it is the controller's own movement that the slow cancelling filter does not follow)
+        stop = rhof > dead and osp[O_SETTLE] <= 0.0
+        osp[O_CSC] += osp[O_GC] * ((0.0 if stop else 1.0) - osp[O_CSC])
         still = osp[O_CSC] < 0.05 and osp[O_HOLD] > osp[O_HOLDN]
+        if osp[O_STILL] != 0.0 and not still:
+            # an identification ended: the model is held while the controller converges on it again (its
+            # changing tones, not yet followed by the cancelling filter, would be learnt at the lines)
+            osp[O_SETTLE] = osp[O_IDN]
+        osp[O_STILL] = 1.0 if still else 0.0
         x = max(rhof - dead, 0.0) / (rhof + 1.0) if still else 0.0
         # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
         # extreme, would otherwise never learn)
         share = max(min(1.0, osp[O_PSV] / osp[O_PF]) if osp[O_PF] > 0.0 else 0.0, SHARE_MIN)
         osp[O_MUS] = (osp[O_MUMIN] + (osp[O_MUMAX] - osp[O_MUMIN]) * x) * share
+        if osp[O_SETTLE] > 0.0 and not still:
+            osp[O_SETTLE] -= 1.0
+            osp[O_MUS] = 0.0
     return True
 
 

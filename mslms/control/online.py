@@ -22,7 +22,13 @@ Schemes
     at their floors the noise is set so that the model's estimate of its own contribution at the sensors is
     ``noise_floor_db`` below the modelling-error floor, and when either rises more than ``trigger_db``
     above its floor (the plant changed, or the model is wrong) the noise goes up in proportion, to the full
-    ``noise_v`` at most.  The modelling step follows the noise power between ``mu_min`` and ``mu``.
+    ``noise_v`` at most.  Identification and control then take turns: the controller stands still while
+    the modelling error is above its dead band, the large modelling step (up to ``mu``) waits until the
+    controller has stood still for ``holdoff_samples`` (the slow cancelling filter settling on the steady
+    tones: a tone left in the modelling error would be learnt into the model at its own frequency), an
+    identification ends when the modelling error is back at its floor or after ``identify_samples``, and the
+    model is then held for as long while the controller converges on it.  Otherwise the step is ``mu_min``
+    times the noise's share of the modelling error.
 
 In both schemes the controller adapts on e - Ŝ v: the model's estimate of the noise is taken out of the
 error it descends.
