@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Controller
+from .online import OnlinePath
 
 
 class Decentralized:
@@ -15,6 +16,8 @@ class Decentralized:
         self.name = controllers[0].name
         self.n_act = self.n_err = len(controllers)
         self.n_refs = controllers[0].n_refs
+        # online identification is a multichannel controller's (scenes refuse it with this structure)
+        self.online = OnlinePath()
         self._y = np.zeros(1)
 
     def update(self, e, r, out):

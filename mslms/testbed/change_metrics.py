@@ -16,7 +16,6 @@ import numpy as np
 from ..core.arrays import tail_rows
 from ..metrics import tone_amplitudes
 from ..metrics.tones import ratio_db
-from ..signals.gearmesh import mesh_orders
 from .results import SimResult
 
 RECOVERED_DB = 30.0  # a referenced tone is back when every foot has this much attenuation
@@ -25,17 +24,21 @@ WINDOW_REVS = 2  # tone windows: whole shaft revolutions (the sidebands are one 
 HOP_REVS = 1
 
 
-def referenced_lines(r: SimResult) -> list[tuple[str, float]]:
-    """(label, shaft order) of the lines the tachometer references (the feedforward's targets)."""
-    ref = r.scene.reference
-    orders = list(mesh_orders(r.scene.excitation.teeth, tuple(ref.harmonics))) + list(ref.shaft_orders)
-    f0 = r.scene.excitation.shaft_hz
+def line_labels(lines, orders, shaft_hz: float) -> list[str | None]:
+    """The label of the line (label, Hz at ``shaft_hz``) at each shaft order, None where there is none."""
     out = []
     for o in orders:
-        hit = [lab for lab, f in r.lines if abs(f - o * f0) <= 1e-9 * o * f0]
-        if hit and o * f0 < 0.5 * r.control_hz:
-            out.append((hit[0], float(o)))
+        hit = [lab for lab, f in lines if abs(f - o * shaft_hz) <= 1e-9 * o * shaft_hz]
+        out.append(hit[0] if hit else None)
     return out
+
+
+def referenced_lines(r: SimResult) -> list[tuple[str, float]]:
+    """(label, shaft order) of the lines the tachometer references (the feedforward's targets)."""
+    orders = r.scene.reference_orders
+    f0 = r.scene.excitation.shaft_hz
+    labels = line_labels(r.lines, orders, f0)
+    return [(lab, float(o)) for lab, o in zip(labels, orders, strict=True) if lab and o * f0 < 0.5 * r.control_hz]
 
 
 def _amplitudes(r: SimResult, a: int, b: int, orders: np.ndarray) -> np.ndarray:

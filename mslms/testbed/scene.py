@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..control.online import SCHEMES, OnlinePath
+from ..signals.gearmesh import mesh_orders
 from .resources import find_model, find_scene, shipped_scenes
 
 ENGINES = ("compiled", "python")
@@ -207,18 +208,11 @@ class ControllerSection:
             err(key, getattr(self, key, None), rest.rpartition(", got")[0] or rest)
 
     def online_settings(self, seed: int) -> OnlinePath:
-        """The online identification settings of this section (the noise seeded by ``seed``)."""
-        return OnlinePath(
-            scheme=self.online_path,
-            noise_v=self.online_noise_v,
-            mu=self.online_mu,
-            mu_min=self.online_mu_min,
-            taps=self.online_taps,
-            noise_floor_db=self.online_noise_floor_db,
-            trigger_db=self.online_trigger_db,
-            min_noise_db=self.online_min_noise_db,
-            seed=seed,
-        )
+        """The online identification settings of this section (the noise seeded by ``seed``): ``online_path``
+        is the scheme, every other ``online_KEY`` but the refresh rate is ``OnlinePath.KEY``."""
+        keys = [f.name for f in fields(self) if f.name.startswith("online_")]
+        kw = {k.removeprefix("online_"): getattr(self, k) for k in keys if k not in ("online_path", "online_refresh_s")}
+        return OnlinePath(scheme=self.online_path, seed=seed, **kw)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -360,6 +354,12 @@ class Scene:
     transmissibility: TransmissibilitySection
     faults: tuple[Fault, ...] = ()
     changes: tuple[Change, ...] = ()
+
+    @property
+    def reference_orders(self) -> tuple[float, ...]:
+        """The shaft orders the tachometer references: the mesh harmonics' (teeth x k), then the shaft orders."""
+        r = self.reference
+        return tuple(mesh_orders(self.excitation.teeth, tuple(r.harmonics))) + tuple(r.shaft_orders)
 
     @property
     def active_faults(self) -> tuple[Fault, ...]:

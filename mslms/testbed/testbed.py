@@ -25,8 +25,9 @@ import numpy as np
 from ..control import Decentralized, Watchdog, controller_needs, get_controller, make_controller
 from ..control.registry import uses_path_model
 from ..plant import MujocoPlant
-from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer, mesh_orders
+from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer
 from . import records
+from .change_metrics import line_labels
 from .faults import LoopFaults
 from .identify import PathIdentification, identify_control_path, linearization_check
 from .loop import ClosedLoop
@@ -59,9 +60,9 @@ class Testbed:
 
     def __init__(self, scene: Scene, identification: PathIdentification | None = None):
         self.scene = scene
-        r = scene.reference
-        orders = mesh_orders(scene.excitation.teeth, tuple(r.harmonics)) + tuple(r.shaft_orders)
-        self._tach = Tachometer(orders, quadrature=r.quadrature)  # stateless: built once, used every chunk
+        self._tach = Tachometer(
+            scene.reference_orders, quadrature=scene.reference.quadrature
+        )  # stateless: built once, used every chunk
         self._ident = [identification]  # a shared cell: copies made by with_controller see one identification
 
     # ---- the parts -------------------------------------------------------------------------------------
@@ -294,7 +295,7 @@ class Testbed:
                 per_sensor = np.maximum(np.mean(e_off**2, axis=0), 1e-300)
                 ctrl.arm_watchdog(max(float(np.mean(e_off**2)), 1e-300), per_sensor)
             track = None
-            if getattr(ctrl, "online", None) is not None and ctrl.online.on:
+            if ctrl is not None and ctrl.online.on:
                 track = OnlineTrack(ctrl, control_hz, n_off, self.scene.controller.online_refresh_s)
             step = track.snapshot_ticks if track is not None else None
             for k0, m in _chunks(n_off, n, changes, step):
@@ -313,7 +314,7 @@ class Testbed:
                 bar.close()
         loop_wall_s = time.perf_counter() - t_loop
         online = None
-        if ctrl is not None and track is not None:
+        if track is not None:
             online = track.finish(
                 self._true_paths(changes, ident),
                 self.tachometer().orders,
@@ -360,13 +361,10 @@ class Testbed:
 
     def _order_labels(self, gen: GearMeshGenerator) -> list[str]:
         """The excitation line's label of each referenced shaft order (``NxShaft`` for a line it does not have)."""
-        f0 = self.scene.excitation.shaft_hz
-        lines = gen.lines()
-        out = []
-        for o in self.tachometer().orders:
-            hit = [ln.label for ln in lines if abs(ln.freq_hz - o * f0) <= 1e-9 * o * f0]
-            out.append(hit[0] if hit else f"{o:g}xShaft")
-        return out
+        orders = self.tachometer().orders
+        lines = [(ln.label, ln.freq_hz) for ln in gen.lines()]
+        labels = line_labels(lines, orders, self.scene.excitation.shaft_hz)
+        return [lab or f"{o:g}xShaft" for lab, o in zip(labels, orders, strict=True)]
 
     def _changed_plant(self, changes: list, upto: int) -> MujocoPlant:
         """A new plant of the scene with every change due at or before tick ``upto`` applied, settled."""

@@ -341,7 +341,7 @@ class LiveSim:
             self.message = f"control {'on' if self.enabled else 'off'}"
         elif name == "online":
             self.online = bool(value)
-            if self.ctrl is not None and getattr(self.ctrl, "online", None) is not None and self.ctrl.online.on:
+            if self.ctrl is not None and self.ctrl.online.on:
                 self.ctrl.set_online_active(self.online)
                 self.message = f"online path identification {'on' if self.online else 'paused'}"
             else:
@@ -385,7 +385,7 @@ class LiveSim:
         # unless the scene or the user switched it on: the Control panel's switch then acts at once
         scene_on = self.scene.controller.online_path != "off"
         ctrl = tb.controller(self.plant.drive_limits, online_scheme=None if scene_on else "cleaned")
-        if getattr(ctrl, "online", None) is not None and ctrl.online.on:
+        if ctrl is not None and ctrl.online.on:
             ctrl.set_online_active(self.online if self.online is not None else scene_on)
         self.ctrl, self._name = ctrl, name
         self.params[name] = dict(params)
@@ -539,7 +539,7 @@ class LiveSim:
         for name, h in zip(self.plant.error_names, health, strict=False):
             if h["isolated"]:
                 parts.append(f"{name} isolated ({h['reason']})")
-        st = self.ctrl.online_status() if self.ctrl is not None and hasattr(self.ctrl, "online_status") else None
+        st = self.ctrl.online_status() if self.ctrl is not None and self.ctrl.online.on else None
         if st is not None and st["active"]:
             parts.append(f"online path identification: noise {st['noise_v']:.3g} V, excess {st['excess']:.2g}")
         return "; ".join(parts)
