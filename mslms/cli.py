@@ -159,19 +159,25 @@ def _cmd_transmissibility(args) -> int:
     )
     method = data["method"]
     head = "" if method == "linear" else f"{method} vs linear, worst"
-    print(f"{'path':<32}{'unit':<18}{'peak passive':>14}{'at Hz':>9}{head:>28}")
+    print(f"{'path':<32}{'unit':<18}{'peak passive':>14}{'at Hz':>9}{head:>28}{'time step, worst':>28}")
+
+    def worst_at(db, hz):
+        return "" if db is None else f"{db:+.2f} dB at {hz:.1f} Hz"
+
     for label, p in data["paths"].items():
         mag = np.asarray(p["passive"])
         k = int(np.argmax(mag))
-        worst = p["passive_vs_linear_worst_db"]
-        cmp_ = (
-            ""
-            if method == "linear" or worst is None
-            else f"{worst:+.2f} dB at {p['passive_vs_linear_worst_hz']:.1f} Hz"
-        )
-        print(f"{label:<32}{p['unit']:<18}{20 * np.log10(mag[k]):>11.1f} dB{f[k]:>9.1f}{cmp_:>28}")
+        cmp_ = "" if method == "linear" else worst_at(p["passive_vs_linear_worst_db"], p["passive_vs_linear_worst_hz"])
+        step = worst_at(p["linear_vs_continuous_worst_db"], p["linear_vs_continuous_worst_hz"])
+        print(f"{label:<32}{p['unit']:<18}{20 * np.log10(mag[k]):>11.1f} dB{f[k]:>9.1f}{cmp_:>28}{step:>28}")
     if method != "linear":
-        print(f"(worst difference from the linearisation where {data['passive_vs_linear_band']})")
+        print(
+            f"({method} vs linear: the worst difference from the linearisation where {data['passive_vs_linear_band']})"
+        )
+    print(
+        "(time step: the linearisation against the continuous-time one, what the time step does to the plant, "
+        f"where {data['linear_vs_continuous_band']})"
+    )
     print(f"\nwrote {out / 'transmissibility.json'} and {len(figures)} figure(s) in {out}")
     return EXIT_DIVERGED if args.strict and data["diverged"] else 0
 
@@ -381,9 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--controller", help="controller for the controlled curve (default: the scene's; off = passive)")
     pt.add_argument(
         "--method",
-        choices=("h1", "linear", "sine"),
-        help="passive curves: h1 (broadband estimate), linear (the linearisation's exact response) or sine "
-        "(stepped sine through the simulation); default: the scene's transmissibility.method",
+        choices=("h1", "linear", "continuous", "sine"),  # scene.TRANSMISSIBILITY_METHODS (the CLI imports lazily)
+        help="passive curves: h1 (broadband estimate), linear (the linearisation's exact response), continuous "
+        "(the continuous-time linearisation: the model without its time step) or sine (stepped sine through the "
+        "simulation); default: the scene's transmissibility.method",
     )
     _common(pt, "results/transmissibility")
     pt.set_defaults(func=_cmd_transmissibility)

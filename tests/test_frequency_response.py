@@ -4,6 +4,9 @@
   ``implicitfast`` step, derived in ``metrics.frf``) from 0.2 to 5 fn, and the continuous closed form within
   0.1 dB up to 2.5 fn (above, the 20 kHz time step itself departs from it: first order in dt);
 - the discrete closed form tends to the continuous one as dt -> 0, with first-order error;
+- the continuous-time linearisation equals the continuous closed form on the bench from 0.2 to 5 fn, does not
+  depend on the time step, and the discrete linearisation's modes tend to its modes at first order in dt
+  (gearbox);
 - gearbox: the linearisation and the stepped sine through the simulation agree on every path;
 - ``transmissibility`` reports the method, the linearisation alongside and its worst difference.
 """
@@ -17,7 +20,7 @@ import numpy as np
 import pytest
 
 from mslms.metrics import sdof_force_transmissibility, sdof_force_transmissibility_semi_implicit
-from mslms.testbed.frequency_response import linear_frf, stepped_sine
+from mslms.testbed.frequency_response import continuous_frf, linear_frf, stepped_sine
 from mslms.testbed.scene import SceneError, load_scene
 from mslms.testbed.testbed import Testbed
 from mslms.testbed.transmissibility import transmissibility
@@ -68,6 +71,42 @@ def test_bench_linearisation_and_stepped_sine_equal_the_simulated_closed_form(be
     assert abs(np.log(f[np.argmax(np.abs(lin))] / fn)) < np.log(f[1] / f[0])
 
 
+def test_bench_continuous_linearisation_equals_the_continuous_closed_form(bench):
+    tb, mass, k, c, _ = bench
+    fn = np.sqrt(k / mass) / (2 * np.pi)
+    f = fn * np.geomspace(0.2, 5.0, 41)
+    h = continuous_frf(tb, f)["mesh->foot_force:z"]
+    assert np.max(np.abs(_db(h, sdof_force_transmissibility(f, mass, k, c)))) < 1e-6
+
+
+def _modes_hz(eigs: np.ndarray) -> np.ndarray:
+    """Damped natural frequencies (Hz) of the oscillatory modes, ascending."""
+    w = np.imag(eigs)
+    return np.sort(w[w > 1.0]) / (2 * np.pi)
+
+
+def test_continuous_linearisation_is_independent_of_the_time_step_and_the_discrete_one_tends_to_it():
+    """The gearbox: the continuous-time A, B, C, D do not change with the time step; the discrete
+    linearisation's modes (log(eig)/dt) move onto the continuous ones with first-order error (a quarter of the
+    step: a quarter of the shift)."""
+    plant = Testbed(load_scene(GEARBOX).with_controller("off")).plant()
+    cont = plant.linearize_continuous(1e-3)
+    target = _modes_hz(np.linalg.eigvals(cont[0]))
+    shift = []
+    dt0 = plant.model.opt.timestep
+    for scale in (1.0, 0.25):
+        plant.model.opt.timestep = dt0 * scale
+        again = plant.linearize_continuous(1e-3)
+        for a, b in zip(cont, again, strict=True):
+            np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9 * np.abs(a).max())
+        ad = plant.linearize(1e-3)[0]
+        modes = _modes_hz(np.log(np.linalg.eigvals(ad).astype(complex)) / (dt0 * scale))
+        assert modes.shape == target.shape
+        shift.append(np.abs(modes / target - 1.0).max())
+    assert 1e-4 < shift[0] < 1e-2  # the 20 kHz step lowers the modes measurably
+    assert 3.0 < shift[0] / shift[1] < 5.0
+
+
 def test_gearbox_linearisation_agrees_with_the_stepped_sine_through_the_simulation():
     tb = Testbed(load_scene(GEARBOX).with_controller("off"))
     f = np.array([60.0, 224.6, 410.0, 930.0, 1860.0])
@@ -88,7 +127,13 @@ def test_transmissibility_reports_the_method_and_the_linearisation(bench):
     p = d["paths"]["mesh->foot_force:z"]
     assert d["method"] == "h1" and abs(p["passive_vs_linear_worst_db"]) < 1.0 and p["passive_coherence"]
     assert len(p["linear"]) == len(p["passive"]) == len(d["freq_hz"])
-    with pytest.raises(ValueError, match="--method must be one of h1, linear, sine, got 'exact'"):
+    step = p["linear_vs_continuous_worst_db"]
+    assert len(p["continuous"]) == len(d["freq_hz"]) and 0.05 < abs(step) < 0.5  # the bench's 0.27 dB at 5 fn
+    d = transmissibility(scene, "off", "continuous")
+    p = d["paths"]["mesh->foot_force:z"]
+    assert d["method"] == "continuous" and p["passive"] == p["continuous"]
+    assert p["passive_vs_linear_worst_db"] == pytest.approx(-p["linear_vs_continuous_worst_db"], abs=0.01)
+    with pytest.raises(ValueError, match="--method must be one of h1, linear, continuous, sine, got 'exact'"):
         transmissibility(scene, "off", "exact")
 
 

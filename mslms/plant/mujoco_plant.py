@@ -259,6 +259,55 @@ class MujocoPlant:
         mujoco.mj_forward(m, self.data)  # finite differencing leaves sensordata at a perturbed evaluation
         return A, B, C, D
 
+    def linearize_continuous(self, eps: float = 1e-6):
+        """Continuous-time linearisation of the model's equations about the current state, independent of
+        the integrator and the time step (centred differences of ``mj_forward``).
+
+        The state's time derivative is [qvel, qacc, act_dot]; the sensors are read where ``mj_forward`` reads
+        them.  Actuators marked ``actearly`` have their force computed from the activation itself here
+        (``actearly`` is a property of the discrete step: the force from the activation one step ahead).
+
+        Returns
+        -------
+        A, B, C, D : ndarray
+            dx/dt = A x + B u, y = C x + D u with x = [dq, qvel, act] (2 nv + na), u all nu actuators,
+            y all sensor values; A, B in 1/s.
+        """
+        m, d = self.model, self.data
+        nv, na, nu = m.nv, m.na, m.nu
+        nx = 2 * nv + na
+        qpos0, qvel0 = d.qpos.copy(), d.qvel.copy()
+        act0, ctrl0 = d.act.copy(), d.ctrl.copy()
+        early = m.actuator_actearly.copy()
+        m.actuator_actearly[:] = 0
+
+        def evaluate(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            d.qpos[:] = qpos0
+            mujoco.mj_integratePos(m, d.qpos, dx[:nv], 1.0)  # tangent-space position step
+            d.qvel[:] = qvel0 + dx[nv : 2 * nv]
+            d.act[:] = act0 + dx[2 * nv :]
+            d.ctrl[:] = ctrl0 + du
+            mujoco.mj_forward(m, d)
+            return np.concatenate([d.qvel, d.qacc, d.act_dot]), d.sensordata.copy()
+
+        def column(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            fp, yp = evaluate(eps * dx, eps * du)
+            fm, ym = evaluate(-eps * dx, -eps * du)
+            return (fp - fm) / (2 * eps), (yp - ym) / (2 * eps)
+
+        try:
+            cols = [column(np.eye(nx)[j], np.zeros(nu)) for j in range(nx)]
+            A = np.column_stack([c[0] for c in cols])
+            C = np.column_stack([c[1] for c in cols])
+            cols = [column(np.zeros(nx), np.eye(nu)[j]) for j in range(nu)]
+            B = np.column_stack([c[0] for c in cols]) if nu else np.zeros((nx, 0))
+            D = np.column_stack([c[1] for c in cols]) if nu else np.zeros((m.nsensordata, 0))
+        finally:
+            m.actuator_actearly[:] = early
+            d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = qpos0, qvel0, act0, ctrl0
+            mujoco.mj_forward(m, d)
+        return A, B, C, D
+
     def actuator_ids(self, names) -> list[int]:
         return [self._actuator(n, "actuators") for n in names]
 

@@ -66,6 +66,14 @@ def write_transmissibility_figure(data: dict, out_path) -> Path:
             ax.semilogx(
                 f[keep], _mag_db(lin[keep], floor), color="tab:blue", ls=":", lw=1.2, label=f"linearisation{note}"
             )
+        cont = p.get("continuous")
+        if cont is not None and method != "continuous":
+            step = p.get("linear_vs_continuous_worst_db")
+            note = "" if step is None else f", linearisation {step:+.2f} dB off it"
+            cont = np.asarray(cont, dtype=float)
+            ax.semilogx(
+                f[keep], _mag_db(cont[keep], floor), color="tab:green", ls="-.", lw=0.9, label=f"continuous-time{note}"
+            )
         if ctrl is not None:
             ax.semilogx(
                 fc[keep_c], _mag_db(ctrl[keep_c], floor), color="tab:red", ls="--", lw=1.2, label="controlled (h1)"

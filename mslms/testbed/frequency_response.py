@@ -11,6 +11,11 @@ two responses to the mesh force, as H1 with the gearbox end as its input measure
     channels' gains.  The error sensors go through the scene's first-order anti-alias filter,
     a / (1 - (1 - a) z^-1), as the loop samples them.  Exact for the simulated discrete system up to the
     finite-difference error of the linearisation (centred differences with ``LINEARIZE_EPS``).
+``continuous``
+    The continuous-time linearisation of the model's equations (:meth:`MujocoPlant.linearize_continuous`):
+    H(f) = C (j 2 pi f I - A)^-1 B + D, with the anti-alias filter as the analogue first-order low-pass
+    1 / (1 + j f / f_aa).  It does not depend on the integrator or the time step: it is the physical model
+    the simulation discretises, so its difference from ``linear`` is what the time step does to the plant.
 ``sine``
     A stepped sine through the real loop (physics rate, control-rate sampling): for each frequency the mesh
     force is a sine, the response settles for ``settle_s`` and is then read by a least-squares sine fit
@@ -69,6 +74,12 @@ def _antialias(testbed: Testbed, plant, z: np.ndarray) -> np.ndarray:
     return a / (1.0 - (1.0 - a) / z)
 
 
+def _antialias_analogue(testbed: Testbed, f: np.ndarray) -> np.ndarray:
+    """The anti-alias filter as the analogue low-pass it discretises, at ``f`` (1 where it is off)."""
+    hz = testbed.scene.sensing.antialias_hz
+    return np.ones(f.shape, complex) if hz <= 0 else 1.0 / (1.0 + 1j * f / hz)
+
+
 def _paths_from_outputs(plant, out: dict, anti) -> dict[str, np.ndarray]:
     """Path responses from the mesh-force responses of the channels (``anti``: the error channels' filter)."""
 
@@ -94,6 +105,21 @@ def linear_frf(testbed: Testbed, freq_hz: np.ndarray) -> dict[str, np.ndarray]:
     rows = _channel_rows(plant)
     out = {ch: x @ C[r] + dvec[r] for ch, r in rows.items()}
     return _paths_from_outputs(plant, out, _antialias(testbed, plant, z))
+
+
+def continuous_frf(testbed: Testbed, freq_hz: np.ndarray) -> dict[str, np.ndarray]:
+    """The continuous-time linearisation's response of every transmissibility path at ``freq_hz`` (nf,):
+    {label: complex (nf,)}."""
+    plant = testbed.plant()
+    A, B, C, D = plant.linearize_continuous(LINEARIZE_EPS)
+    exc = plant.actuator_ids(plant.excitation_names)
+    b = B[:, exc] @ plant.excitation_gains
+    dvec = D[:, exc] @ plant.excitation_gains
+    f = np.asarray(freq_hz, float)
+    eye = np.eye(A.shape[0])
+    x = np.stack([np.linalg.solve(2j * np.pi * fk * eye - A, b) for fk in f])
+    out = {ch: x @ C[r] + dvec[r] for ch, r in _channel_rows(plant).items()}
+    return _paths_from_outputs(plant, out, _antialias_analogue(testbed, f))
 
 
 def _slowest_decay_s(plant) -> float:

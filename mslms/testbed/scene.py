@@ -23,12 +23,8 @@ from ..control.online import SCHEMES, OnlinePath
 from ..signals.gearmesh import mesh_orders
 from .resources import find_model, find_scene, shipped_scenes
 
-ENGINES = ("compiled", "python")
-TRANSMISSIBILITY_METHODS = (
-    "h1",
-    "linear",
-    "sine",
-)  # see mslms.testbed.frequency_response  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
+ENGINES = ("compiled", "python")  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
+TRANSMISSIBILITY_METHODS = ("h1", "linear", "continuous", "sine")  # see mslms.testbed.frequency_response
 
 
 class SceneError(ValueError):
@@ -241,7 +237,7 @@ class IdentificationSection:
 class TransmissibilitySection:
     """Transmissibility measurement: H1 under broadband force, or an exact method (mslms.testbed.frequency_response)."""
 
-    method: str = "h1"  # passive curves: "h1" (broadband estimate), "linear" (linearisation), "sine" (stepped sine)
+    method: str = "h1"  # passive curves: "h1" (broadband), "linear", "continuous" (linearisations), "sine"
     noise_rms_n: float = 500.0  # broadband mesh force for the measurement, N rms (the stepped sine's amplitude)
     duration_s: float = 2.0
     nperseg: int = 2048

@@ -16,7 +16,7 @@ import numpy as np
 from scipy import signal as sps
 
 from ..metrics import h1_frf
-from .frequency_response import linear_frf, stepped_sine, transmissibility_paths, worst_difference_db
+from .frequency_response import continuous_frf, linear_frf, stepped_sine, transmissibility_paths, worst_difference_db
 from .scene import TRANSMISSIBILITY_METHODS, Scene
 from .testbed import Testbed, at_ticks
 
@@ -30,6 +30,13 @@ def _broadband(scene: Scene, n: int, physics_hz: float, control_hz: float, seed:
     sos = sps.butter(8, min(t.fmax_hz, 0.45 * control_hz), fs=physics_hz, output="sos")
     x = sps.sosfilt(sos, rng.standard_normal(n))
     return x * (t.noise_rms_n / np.std(x))
+
+
+def _carrying_band(h: np.ndarray) -> np.ndarray:
+    """Where |h| is within ``_COMPARE_RANGE_DB`` of its peak: the band an exact comparison is made over (a deep
+    anti-resonance turns a tiny absolute difference into many dB)."""
+    mag = np.abs(h)
+    return mag >= 10.0 ** (-_COMPARE_RANGE_DB / 20.0) * mag.max()
 
 
 def measure(scene: Scene, controlled: bool) -> dict:
@@ -80,11 +87,13 @@ def transmissibility(scene: Scene, controller: str | None = None, method: str | 
     """Passive and (unless the controller is ``off``) controlled transmissibility, JSON-ready.
 
     ``method`` (default: the scene's ``transmissibility.method``) measures the passive curves: ``h1`` (the
-    broadband estimate), ``linear`` (the linearisation's exact response at the H1 grid) or ``sine`` (stepped
-    sine through the simulation, ``sine_points`` log-spaced frequencies).  The controlled curves are always
-    H1: an adaptive controller is not a linear time-invariant system.  Every method is compared with the
+    broadband estimate), ``linear`` (the linearisation's exact response at the H1 grid), ``continuous`` (the
+    continuous-time linearisation at the H1 grid: the model without its time step) or ``sine`` (stepped sine
+    through the simulation, ``sine_points`` log-spaced frequencies).  The controlled curves are always H1: an
+    adaptive controller is not a linear time-invariant system.  Every method is compared with the
     linearisation: ``paths[label]["linear"]`` on the passive grid and ``passive_vs_linear_worst_db`` (for H1
-    over the bins where the coherence is above 0.95).
+    over the bins where the coherence is above 0.95); the linearisation with the continuous one:
+    ``paths[label]["continuous"]`` and ``linear_vs_continuous_worst_db``, what the time step does to the plant.
     """
     t = scene.transmissibility
     method = method or t.method
@@ -104,16 +113,18 @@ def transmissibility(scene: Scene, controller: str | None = None, method: str | 
         passive = stepped_sine(tb, freq, t.noise_rms_n)
     else:
         freq = h1_freq[keep]
-        passive = linear_frf(tb, freq) if method == "linear" else {k: v[keep] for k, v in h1["h"].items()}
-    linear = linear_frf(tb, freq) if method != "linear" else passive
+        exact = {"linear": linear_frf, "continuous": continuous_frf}
+        passive = exact[method](tb, freq) if method in exact else {k: v[keep] for k, v in h1["h"].items()}
+    linear = passive if method == "linear" else linear_frf(tb, freq)
+    continuous = passive if method == "continuous" else continuous_frf(tb, freq)
     paths = {}
     for label, h in passive.items():
         if method == "h1":
             mask = h1["coherence"][label][keep] > 0.95
-        else:  # a deep anti-resonance turns a tiny absolute difference into many dB: the band that carries the path
-            ref = np.abs(linear[label])
-            mask = ref >= 10.0 ** (-_COMPARE_RANGE_DB / 20.0) * ref.max()
+        else:
+            mask = _carrying_band(linear[label])
         worst = worst_difference_db(h, linear[label], mask)
+        step = worst_difference_db(linear[label], continuous[label], _carrying_band(continuous[label]))
         coh = None if h1 is None or method != "h1" else h1["coherence"][label][keep].tolist()
         paths[label] = {
             "unit": grid_src["unit"][label],
@@ -122,6 +133,9 @@ def transmissibility(scene: Scene, controller: str | None = None, method: str | 
             "linear": np.abs(linear[label]).tolist(),
             "passive_vs_linear_worst_db": worst["worst_db"],
             "passive_vs_linear_worst_hz": None if worst["index"] is None else float(freq[worst["index"]]),
+            "continuous": np.abs(continuous[label]).tolist(),
+            "linear_vs_continuous_worst_db": step["worst_db"],
+            "linear_vs_continuous_worst_hz": None if step["index"] is None else float(freq[step["index"]]),
             "controlled": None if active is None else np.abs(active["h"][label][keep]).tolist(),
             "controlled_coherence": None if active is None else active["coherence"][label][keep].tolist(),
         }
@@ -134,6 +148,7 @@ def transmissibility(scene: Scene, controller: str | None = None, method: str | 
         "passive_vs_linear_band": "coherence > 0.95"
         if method == "h1"
         else f"within {_COMPARE_RANGE_DB:g} dB of the path's peak",
+        "linear_vs_continuous_band": f"within {_COMPARE_RANGE_DB:g} dB of the path's peak",
         "paths": paths,
         "diverged": bool(active and active["diverged"]),
         "settings": asdict(t),
