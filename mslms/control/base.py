@@ -20,6 +20,7 @@ import numpy as np
 
 from ..core.validation import check_array, check_float, check_int
 from . import kernels as K
+from .actuator_health import ActuatorHealth, decide, path_gains
 from .online import SCHEMES, OnlinePath, resized_fir
 from .paths import ARXModel, ControlPath
 
@@ -150,6 +151,7 @@ _STATE_SECTIONS = (
     K.S_VH,
     K.S_HW,
     K.S_EO,
+    K.S_AH,
 )
 
 
@@ -232,6 +234,7 @@ class Controller:
             if path is None:
                 raise ValueError(f"online path identification for {self.name!r} needs an initial path model (path=...)")
             self.path = ControlPath(fir=resized_fir(path.fir, self.online.taps))  # the exact ARX form no longer holds
+        self._actuators = [ActuatorHealth() for _ in range(self.n_act)] if self.online.on else []
         if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
             raise ValueError(
                 f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "
@@ -378,6 +381,7 @@ class Controller:
         osp[K.O_MUS] = self.online.mu_min if self.online.scheme == "cleaned" else self.online.mu
         osp[K.O_CSC] = 1.0
         osp[K.O_S2] = float(np.sum(self.path.fir**2)) / self.n_err
+        self._actuators = [ActuatorHealth() for _ in range(self.n_act)]
 
     @property
     def uses_path_model(self) -> bool:
@@ -400,6 +404,35 @@ class Controller:
         once) from the model identified online: None when there is nothing to redesign, else "accepted" or
         "rejected: WHY" (the old design stays).  Called by the simulation loop at a bounded rate."""
         return None
+
+    def supervise_actuators(self) -> list[tuple[int, str]]:
+        """Actuator fault detection and isolation (:mod:`.actuator_health`) from the online model as it is
+        now: isolate an actuator whose path is gone, take back one that moves the structure again.  Called by
+        the simulation loop between blocks.  Returns the (actuator, "isolate" | "restore") decisions taken;
+        none without online identification, while it is paused, or once diverged."""
+        if not self.online.on or not self.online_active or self.diverged:
+            return []
+        sp = self._section(K.S_SP).reshape(self.path.fir.shape)
+        ah = self._section(K.S_AH).reshape(self.n_act, K.N_AH)
+        w = self._section(K.S_W).reshape(self.n_act, -1)
+        events = []
+        for m, (lvl, g) in enumerate(zip(*path_gains(sp, self.path.fir), strict=True)):
+            what = decide(self._actuators[m], lvl, g, self.n_samples)
+            if what == "isolate":
+                ah[m, K.A_ISO] = 1.0
+                sp[:, m, :] = 0.0  # the model says what the plant does: nothing (the probe relearns it)
+                w[m] = 0.0  # frozen there while isolated: a restored actuator starts from rest
+            elif what == "restore":
+                ah[m, K.A_ISO] = 0.0
+            if what is not None:
+                events.append((m, what))
+        return events
+
+    def actuator_health(self) -> list[dict[str, Any]]:
+        """Per actuator: ``isolated`` (now), ``level_db`` and ``gain`` (the latest column level and gain
+        against the offline-identified path), ``isolations``, ``first_isolated`` and ``last_change`` (sample
+        indices from switch-on, None when never), ``reason``; empty without online identification."""
+        return [h.as_dict() for h in self._actuators]
 
     def online_model(self) -> ControlPath | None:
         """A copy of the path model as identified online so far, None without online identification."""

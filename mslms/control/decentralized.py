@@ -42,6 +42,12 @@ class Decentralized:
     def sensor_health(self) -> list[dict]:
         return [h for c in self.controllers for h in c.sensor_health()]
 
+    def actuator_health(self) -> list[dict]:
+        return []  # actuator supervision needs the online model of a multichannel controller
+
+    def supervise_actuators(self) -> list[tuple[int, str]]:
+        return []
+
     @property
     def weights(self) -> np.ndarray:
         return np.concatenate([c.weights for c in self.controllers], axis=0)

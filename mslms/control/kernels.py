@@ -88,6 +88,7 @@ State = namedtuple(
         "hw",  # cancelling filter on the reference (L, R, Th), "cleaned" online identification only
         "eo",  # the error less the model's estimate of the noise in it (L,), online identification only
         "os",  # online identification settings and state (N_OS,)
+        "ah",  # actuator health, one row per actuator (M, N_AH), online identification only
     ],
 )
 (
@@ -126,6 +127,7 @@ State = namedtuple(
     S_HW,
     S_EO,
     S_OS,
+    S_AH,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -152,6 +154,13 @@ N_OS = 31
 SHARE_MIN = 0.2  # the least share of the modelling error the modelling step takes as the noise's
 PROJ_TRIGGER = 0.3  # |E[f ŝv]| / E[ŝv²] above this: the model is wrong along its own direction (> -10 dB)
 O_FIRST_STATE = O_G2
+
+# ---- actuator health (section S_AH, one row per actuator; online identification only) ----------------
+# isolated (1: the supervisor found its path gone: no control drive, the full noise level to see it come
+# back); the mean of f * ŝv_m and of ŝv_m² over the sensors (the model's projection per actuator); scratch
+A_ISO, A_FS, A_SS, A_C, A_FSN, A_SSN = range(6)
+N_AH = 6
+COLUMN_MIN = 1e-3  # a column carrying less of the model's noise estimate (per actuator) is not judged by it
 #: why a sensor was isolated (H_REASON)
 SENSOR_REASONS = {1: "non-finite reading", 2: "stuck (the same reading repeated)", 3: "implausible level"}
 
@@ -240,7 +249,7 @@ def _shapes(ib):
     )
     # two displays: CPython builds one this long as a list, which numba cannot type as a tuple
     tail = ((lh, N_HL), (lh,), (mo, Ls if on else 0), (lc, R if lc else 0, ib[I_OTH] if lc else 0))
-    return head + tail + ((L if on else 0,), (N_OS if on else 0,))
+    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0))
 
 
 @_jit
@@ -289,6 +298,7 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_HW).reshape(sh[S_HW]),
         _sec(ib, fb, S_EO),
         _sec(ib, fb, S_OS),
+        _sec(ib, fb, S_AH).reshape(sh[S_AH]),
     )
 
 
@@ -590,16 +600,19 @@ def _output(cfg, ib, st, r, t, y_out):
 
     on = ib[I_ONL] != ONL_OFF and ib[I_OACT] != 0
     if on:  # the auxiliary noise of online identification: pushed into its history, added to the drive
-        vh, osp = st.vh, st.os
+        vh, osp, ah = st.vh, st.os, st.ah
         g = np.sqrt(osp[O_G2]) * osp[O_SIGMA]
         for m in range(M):
             for i in range(Ls - 1, 0, -1):
                 vh[m, i] = vh[m, i - 1]
-            vh[m, 0] = g * _gauss(ib[I_OSEED], ib[I_K], m)
+            gm = osp[O_SIGMA] if ah[m, A_ISO] != 0.0 else g  # an isolated actuator: probed at the full level
+            vh[m, 0] = gm * _gauss(ib[I_OSEED], ib[I_K], m)
     lo, hi = par[P_LO], par[P_HI]
     for m in range(M):
         v = yff[m] + yfb[m]
         if on:
+            if st.ah[m, A_ISO] != 0.0:  # isolated: the probe alone
+                v = 0.0
             v += st.vh[m, 0]
         sat[m] = 0.0
         if has_lim != 0:
@@ -619,7 +632,9 @@ def _output(cfg, ib, st, r, t, y_out):
         U = st.U
         for m in range(M):
             u = yfb[m]
-            if sat[m] != 0.0:  # anti-windup: remember the feedback input that was really applied
+            if on and st.ah[m, A_ISO] != 0.0:  # isolated: no feedback input was applied
+                u = 0.0
+            elif sat[m] != 0.0:  # anti-windup: remember the feedback input that was really applied
                 u = min(max(y[m] - yff[m] - (st.vh[m, 0] if on else 0.0), lo), hi)
             U[m] = u
         if ib[I_PRED] == PRED_LINES:
@@ -798,12 +813,18 @@ def _online_model(cfg, ib, st, e, t):
         for j in range(th):
             pr += rbuf[q, j] * rbuf[q, j]
     hstep = osp[O_HMU] / pr if pr > 0.0 and ib[I_K] >= th else 0.0
+    ah = st.ah
     mf = me = msv = mfs = s2 = 0.0
     nh = 0
+    for m in range(M):
+        ah[m, A_FSN] = 0.0
+        ah[m, A_SSN] = 0.0
     for l in range(L):
         sv = 0.0
         for m in range(M):
-            sv += _dot4(sp, l, m, vh, m, Ls)
+            c = _dot4(sp, l, m, vh, m, Ls)  # actuator m's share of the model's noise estimate at sensor l
+            ah[m, A_C] = c
+            sv += c
         el = e[t, l] - sv
         eo[l] = el
         f = el
@@ -820,6 +841,9 @@ def _online_model(cfg, ib, st, e, t):
             me += el * el
             msv += sv * sv
             mfs += f * sv
+            for m in range(M):
+                ah[m, A_FSN] += f * ah[m, A_C]
+                ah[m, A_SSN] += ah[m, A_C] * ah[m, A_C]
             if cleaned:
                 gh = hstep * f
                 for q in range(R):
@@ -845,11 +869,16 @@ def _online_model(cfg, ib, st, e, t):
     warm = osp[O_INIT] * pc < 2.0  # the fast mean squares settle over two time constants: floors follow them
     if osp[O_INIT] == 0.0:
         osp[O_PF], osp[O_PE], osp[O_PSV], osp[O_PFS] = mf, me, msv, mfs
+        for m in range(M):
+            ah[m, A_FS], ah[m, A_SS] = ah[m, A_FSN] / nh, ah[m, A_SSN] / nh
     else:
         osp[O_PF] += pc * (mf - osp[O_PF])
         osp[O_PE] += pc * (me - osp[O_PE])
         osp[O_PSV] += pc * (msv - osp[O_PSV])
         osp[O_PFS] += pc * (mfs - osp[O_PFS])
+        for m in range(M):
+            ah[m, A_FS] += pc * (ah[m, A_FSN] / nh - ah[m, A_FS])
+            ah[m, A_SS] += pc * (ah[m, A_SSN] / nh - ah[m, A_SS])
     osp[O_INIT] += 1.0
     # A floor that rose while the model is being re-identified would take the model's error for interference:
     # during an excess the floors rise ten times slower.  The modelling error may exceed its floor by the
@@ -861,9 +890,14 @@ def _online_model(cfg, ib, st, e, t):
     excess_f = osp[O_PF] - osp[O_EPS] * osp[O_PSV]
     rhof = excess_f / osp[O_FLF] - 1.0 if osp[O_FLF] > 0.0 else 0.0
     # a model wrong along its own direction (a gain error the controller tolerates, which the levels do not
-    # show): the modelling error correlates with the model's own noise estimate, E[f ŝv] = <S - Ŝ, Ŝ> σ²
+    # show): the modelling error correlates with the model's own noise estimate, per actuator (the noises are
+    # independent) E[f ŝv_m] = <S_m - Ŝ_m, Ŝ_m> σ_m²: one actuator's path gone moves its own projection to -1
+    # while the levels rise by its share alone.  Isolated actuators are the supervisor's, not the trigger's
     if not warm and osp[O_PSV] > 0.0:
-        proj = abs(osp[O_PFS]) / osp[O_PSV]
+        proj = 0.0
+        for m in range(M):
+            if ah[m, A_ISO] == 0.0 and ah[m, A_SS] > COLUMN_MIN * osp[O_PSV]:
+                proj = max(proj, abs(ah[m, A_FS]) / ah[m, A_SS])
         rhof = max(rhof, (1.0 + osp[O_DEAD]) * (proj / PROJ_TRIGGER) ** 2 - 1.0)
     rhoe = osp[O_PE] / osp[O_FLE] - 1.0 if osp[O_FLE] > 0.0 else 0.0
     rho = max(rhof, rhoe)
@@ -937,8 +971,11 @@ def _adapt_control(cfg, ib, st, e, t):
             mu *= st.os[O_CSC]
         keep = 1.0 - mu * par[P_LEAK]
         wmax = 0.0
+        iso = st.ah  # (0, 0) without online identification
         for m in range(M):
             if sat[m] != 0.0:  # anti-windup: no adaptation while this actuator is saturated
+                continue
+            if iso.shape[0] > 0 and iso[m, A_ISO] != 0.0:  # isolated (its weights were zeroed, and stay so)
                 continue
             step = mu
             if ff == FF_NLMS:

@@ -121,13 +121,28 @@ def _faults(r: SimResult) -> dict | None:
                 "last_change_s": None if h["last_change"] is None else round(h["last_change"] / r.control_hz, 6),
             }
         )
-    if not injected and not any(s["isolations"] for s in sensors):
+    actuators = [
+        {
+            "actuator": h["actuator"],
+            "isolated_at_end": h["isolated"],
+            "isolations": h["isolations"],
+            "reason": h["reason"],
+            "first_isolated_s": None if h["first_isolated"] is None else round(h["first_isolated"] / r.control_hz, 6),
+            "last_change_s": None if h["last_change"] is None else round(h["last_change"] / r.control_hz, 6),
+            "path_level_db_at_end": finite_or_none(h["level_db"], 2),
+            "path_gain_at_end": finite_or_none(h["gain"], 4),
+        }
+        for h in r.actuator_health
+    ]
+    if not injected and not any(s["isolations"] for s in sensors + actuators):
         return None
     return {
         "injected": injected,
         "sensors": sensors,
-        "actuators": "not monitored: a stack that fails shows in the error, the controller has no path check "
-        "without online identification",
+        # supervised through the online path model only: without it a stack that fails shows in the error alone
+        "actuators": actuators
+        if r.actuator_health
+        else "not monitored: actuator faults are detected from the path identified online (controller.online_path)",
     }
 
 
@@ -195,6 +210,17 @@ def tone_table(summary: dict) -> str:
             if h["isolations"]:
                 lines.append(
                     f"sensor {h['sensor']}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
+                    + (
+                        "still isolated at the end"
+                        if h["isolated_at_end"]
+                        else f"taken back at {h['last_change_s']:g} s"
+                    )
+                    + (f", {h['isolations']} isolations" if h["isolations"] > 1 else "")
+                )
+        for h in faults["actuators"] if isinstance(faults["actuators"], list) else []:
+            if h["isolations"]:
+                lines.append(
+                    f"actuator {h['actuator']}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
                     + (
                         "still isolated at the end"
                         if h["isolated_at_end"]

@@ -129,3 +129,45 @@ def actuator_value_py(lf: LoopFaults, tick: int, m: int, v: float) -> float:
         else:
             v = -v
     return v
+
+
+#: what each actuator fault does to the stack's small-signal path (the drive's dynamic part to the sensors)
+_PATH_FACTOR = {"dead": lambda v: 0.0, "stuck": lambda v: 0.0, "gain": lambda v: v, "sign": lambda v: -1.0}
+
+
+def faulted_paths(
+    segments: list[tuple[int, str, np.ndarray]], faults: LoopFaults, n_ticks: int
+) -> list[tuple[int, str, np.ndarray]]:
+    """The true control path over a run with the actuator faults in it.
+
+    Parameters
+    ----------
+    segments : list of (first tick, what, fir (L, M, n))
+        The plant's path from each tick on (the scene's plant, then after each plant change).
+    faults : LoopFaults
+        The run's faults (ticks from the loop's reset, as the segments').
+    n_ticks : int
+        Length of the run: faults starting later are left out.
+
+    Returns
+    -------
+    list of (first tick, what, fir)
+        The segments split wherever an actuator fault starts or ends, each column scaled by what the
+        faults active there do to its stack: 0 for a dead or stuck one (no response to a change of drive),
+        its factor for a gain fault, -1 for a flipped sign.
+    """
+    af = faults.af
+    edges = {int(t) for t in af[:, 2:4].ravel() if 0 <= t < n_ticks}
+    ticks = sorted({t for t, _, _ in segments} | edges)
+    names = faults.names[faults.sf.shape[0] :]
+    out = []
+    for t in ticks:
+        _, what, fir = [s for s in segments if s[0] <= t][-1]
+        fir = fir.copy()
+        active = [i for i in range(af.shape[0]) if _active(af, i, t)]
+        for i in active:
+            fir[:, int(af[i, 0]), :] *= _PATH_FACTOR[ACTUATOR_FAULTS[int(af[i, 1])]](float(faults.av[i]))
+        if active:
+            what = f"{what}, with {', '.join(names[i] for i in active)}"
+        out.append((t, what, fir))
+    return out

@@ -46,9 +46,14 @@ class OnlineTrack:
         self.status: list[dict] = []
         self.shaft_hz: list[float] = []
         self.refreshes: list[tuple[int, str]] = []
+        self.actuator_events: list[tuple[int, int, str]] = []  # (tick, actuator, "isolate" | "restore")
+        self.gains: list[list[float]] = []
 
     def after(self, tick: int, shaft_hz: float) -> None:
-        """The loop has run up to (not including) global tick ``tick``: snapshot, and redesign when due."""
+        """The loop has run up to (not including) global tick ``tick``: supervise the actuators, snapshot,
+        and redesign when due."""
+        self.actuator_events += [(tick, m, what) for m, what in self.ctrl.supervise_actuators()]
+        self.gains.append([(h["level_db"], h["gain"]) for h in self.ctrl.actuator_health()])
         if tick >= self._next_refresh and not self.ctrl.diverged:
             outcome = self.ctrl.refresh_from_online()
             if outcome is not None:
@@ -104,6 +109,15 @@ class OnlineTrack:
                 "values": np.round(errs.reshape(len(self.ticks), len(labels), L * M), 2).tolist(),
                 "matrix": np.round(np.array(mats).reshape(len(self.ticks), len(labels)), 2).tolist(),
             },
+            "actuator_paths": {
+                "actuators": list(actuator_names),
+                "level_db": _rounded(np.array(self.gains)[..., 0].reshape(len(self.ticks), M), 2),
+                "gain": _rounded(np.array(self.gains)[..., 1].reshape(len(self.ticks), M), 4),
+            },
+            "actuator_events": [
+                {"time_s": round(t / fs, 6), "actuator": actuator_names[m], "action": what}
+                for t, m, what in self.actuator_events
+            ],
             "true_paths": [{"from_s": round(t / fs, 6), "identified_on": what} for t, what, _ in true_paths],
             "refreshes": {
                 "accepted": len(accepted),
@@ -111,6 +125,11 @@ class OnlineTrack:
                 "last_rejection": None if not rejected else f"{rejected[-1][0] / fs:.3f} s: {rejected[-1][1]}",
             },
         }
+
+
+def _rounded(a: np.ndarray, digits: int) -> list:
+    """Nested lists, rounded, with None where not finite (a zeroed column's level is -inf)."""
+    return [[_r(x, digits) for x in row] for row in a]
 
 
 def _r(x: float, digits: int = 6) -> float | None:

@@ -75,6 +75,7 @@ class SimResult:
     wall_s: float
     loop_wall_s: float
     sensor_health: list = field(default_factory=list)  # per error sensor, what the controller did (faults)
+    actuator_health: list = field(default_factory=list)  # per actuator, what the supervisor did (online only)
     online: dict | None = None  # online path identification over time (mslms.testbed.online_track)
     # per plant change, the referenced lines' control-off amplitudes (n_lines, L) of the changed plant
     passive_after: dict | None = None

@@ -28,7 +28,7 @@ from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer
 from . import records
 from .change_metrics import line_labels
-from .faults import LoopFaults
+from .faults import LoopFaults, faulted_paths
 from .identify import PathIdentification, identify_control_path, linearization_check
 from .loop import ClosedLoop
 from .online_track import OnlineTrack
@@ -316,7 +316,7 @@ class Testbed:
         online = None
         if track is not None:
             online = track.finish(
-                self._true_paths(changes, ident),
+                faulted_paths(self._true_paths(changes, ident), loop.faults, n),
                 self.tachometer().orders,
                 self._order_labels(gen),
                 plant.error_names,
@@ -355,6 +355,7 @@ class Testbed:
             wall_s=time.perf_counter() - t_wall,
             loop_wall_s=loop_wall_s,
             sensor_health=_health(ctrl, plant.error_names, n_off),
+            actuator_health=_actuator_health(ctrl, plant.actuator_names, n_off),
             online=online,
             passive_after=passive,
         )
@@ -496,6 +497,20 @@ def _health(ctrl, names, n_off: int) -> list[dict]:
     out = []
     for name, h in zip(names, ctrl.sensor_health(), strict=False):
         h = dict(h, sensor=name)
+        for k in ("first_isolated", "last_change"):
+            if h[k] is not None:
+                h[k] += n_off  # the controller counts from switch-on
+        out.append(h)
+    return out
+
+
+def _actuator_health(ctrl, names, n_off: int) -> list[dict]:
+    """The supervisor's actuator report with names and global sample indices (``[]``: not supervised)."""
+    if ctrl is None:
+        return []
+    out = []
+    for name, h in zip(names, ctrl.actuator_health(), strict=False):
+        h = dict(h, actuator=name)
         for k in ("first_isolated", "last_change"):
             if h[k] is not None:
                 h[k] += n_off  # the controller counts from switch-on

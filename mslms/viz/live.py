@@ -15,7 +15,9 @@ factor), ``paused`` (bool).
 A command that fails (an out-of-range parameter, a shaft speed past Nyquist) leaves the old setting and
 puts the reason in ``Snapshot.message``; an exception in a chunk turns control off and is reported the
 same way; the thread keeps running.  After each chunk a :class:`Snapshot` (immutable numpy copies) is
-published for the drawing thread (:meth:`LiveSim.snapshot`).
+published for the drawing thread (:meth:`LiveSim.snapshot`).  With online path identification it also does
+what a run does between its blocks: the actuator supervisor every ``SNAPSHOT_S`` (an actuator whose path is
+gone is isolated, one that comes back taken back) and the model-based redesign every ``online_refresh_s``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import mujoco
 import numpy as np
 
 from ..metrics import tone_amplitudes
+from ..testbed.online_track import SNAPSHOT_S
 from ..testbed.scene import Scene, SceneError
 
 SPECTRUM_N = 2048  # control samples per spectrum / tone estimate (0.2 s at 10 kHz)
@@ -210,6 +213,7 @@ class LiveSim:
         self.message = ""
         self._ticks = 0
         self._chunks = 0
+        self._since_check = self._since_refresh = 0  # control ticks since the supervisor, the redesign ran
         self._rtf = 0.0
         self._capacity = 0.0
         self._published = 0.0
@@ -439,6 +443,22 @@ class LiveSim:
             self._mon_off.push(off.monitor)
         self._ticks += n
         self._chunks += 1
+        if ctrl is not None and ctrl.online.on:
+            self._supervise(n)
+
+    def _supervise(self, n: int) -> None:
+        """The online model's consumers between chunks, at the rates of a run (actuators, redesign)."""
+        self._since_check += n
+        self._since_refresh += n
+        if self._since_check >= SNAPSHOT_S * self.control_hz:
+            self._since_check = 0
+            for m, what in self.ctrl.supervise_actuators():
+                name = self.plant.actuator_names[m]
+                self.message = f"actuator {name} {'isolated' if what == 'isolate' else 'taken back'}"
+        if self._since_refresh >= self.scene.controller.online_refresh_s * self.control_hz:
+            self._since_refresh = 0
+            if not self.ctrl.diverged:
+                self.ctrl.refresh_from_online()
 
     def _tendon_sites(self) -> list[tuple[int, ...]]:
         from .convert import tendon_specs
@@ -537,6 +557,10 @@ class LiveSim:
                 parts.append(f"fault {f.name}: {f.channel} {f.kind}")
         health = self.ctrl.sensor_health() if self.ctrl is not None and hasattr(self.ctrl, "sensor_health") else []
         for name, h in zip(self.plant.error_names, health, strict=False):
+            if h["isolated"]:
+                parts.append(f"{name} isolated ({h['reason']})")
+        stacks = self.ctrl.actuator_health() if self.ctrl is not None else []
+        for name, h in zip(self.plant.actuator_names, stacks, strict=False):
             if h["isolated"]:
                 parts.append(f"{name} isolated ({h['reason']})")
         st = self.ctrl.online_status() if self.ctrl is not None and self.ctrl.online.on else None
