@@ -67,7 +67,7 @@ class ActuatorHealth:
     isolations: int = 0
     first_isolated: int | None = None
     last_change: int | None = None
-    reason: str | None = None  # of the last isolation, or of the last take-back
+    reason: str | None = None  # of the last isolation
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -85,10 +85,8 @@ def decide(health: ActuatorHealth, level_db: float, gain: float, tick: int) -> s
         health.last_change = tick
         health.reason = f"its path {-level_db:.1f} dB below the identified one: dead, stuck or gain lost"
         return "isolate"
-    if health.isolated and level_db > RESTORE_DB:
+    if health.isolated and level_db > RESTORE_DB:  # (``reason`` stays the isolation's; ``gain`` says the rest)
         health.isolated = False
         health.last_change = tick
-        sign = "sign reversed, " if gain < 0 else ""
-        health.reason = f"taken back: path gain {gain:+.2f} ({sign}controlled with the re-identified path)"
         return "restore"
     return None

@@ -426,6 +426,9 @@ class Controller:
                 ah[m, K.A_ISO] = 0.0
             if what is not None:
                 events.append((m, what))
+        if events:  # a known change of the plant: its levels now are the new normal the noise is scheduled on
+            osp = self._section(K.S_OS)
+            osp[K.O_FLF], osp[K.O_FLE] = osp[K.O_PF], osp[K.O_PE]
         return events
 
     def actuator_health(self) -> list[dict[str, Any]]:

@@ -153,6 +153,10 @@ O_STILL, O_SETTLE, O_BUD = 28, 29, 30
 N_OS = 31
 SHARE_MIN = 0.2  # the least share of the modelling error the modelling step takes as the noise's
 PROJ_TRIGGER = 0.3  # |E[f ŝv]| / E[ŝv²] above this: the model is wrong along its own direction (> -10 dB)
+# the same per actuator, |E[f ŝv_m]| / E[ŝv_m²]: higher, since one column's projection is the noisier, and a
+# model only -11 dB good after a plant change reaches 0.3 on a column (measured), while a stack whose path is
+# gone gives 1
+PROJ_TRIGGER_ACT = 0.6
 O_FIRST_STATE = O_G2
 
 # ---- actuator health (section S_AH, one row per actuator; online identification only) ----------------
@@ -890,15 +894,18 @@ def _online_model(cfg, ib, st, e, t):
     excess_f = osp[O_PF] - osp[O_EPS] * osp[O_PSV]
     rhof = excess_f / osp[O_FLF] - 1.0 if osp[O_FLF] > 0.0 else 0.0
     # a model wrong along its own direction (a gain error the controller tolerates, which the levels do not
-    # show): the modelling error correlates with the model's own noise estimate, per actuator (the noises are
-    # independent) E[f ŝv_m] = <S_m - Ŝ_m, Ŝ_m> σ_m²: one actuator's path gone moves its own projection to -1
-    # while the levels rise by its share alone.  Isolated actuators are the supervisor's, not the trigger's
+    # show): the modelling error correlates with the model's own noise estimate, E[f ŝv] = <S - Ŝ, Ŝ> σ², and
+    # so per actuator (the noises are independent), E[f ŝv_m] = <S_m - Ŝ_m, Ŝ_m> σ_m²: one actuator's path
+    # gone moves its own projection to -1 while the levels rise by its share alone.  Isolated actuators are
+    # the supervisor's, not the trigger's
     if not warm and osp[O_PSV] > 0.0:
+        proj = abs(osp[O_PFS]) / osp[O_PSV]
+        rhof = max(rhof, (1.0 + osp[O_DEAD]) * (proj / PROJ_TRIGGER) ** 2 - 1.0)
         proj = 0.0
         for m in range(M):
             if ah[m, A_ISO] == 0.0 and ah[m, A_SS] > COLUMN_MIN * osp[O_PSV]:
                 proj = max(proj, abs(ah[m, A_FS]) / ah[m, A_SS])
-        rhof = max(rhof, (1.0 + osp[O_DEAD]) * (proj / PROJ_TRIGGER) ** 2 - 1.0)
+        rhof = max(rhof, (1.0 + osp[O_DEAD]) * (proj / PROJ_TRIGGER_ACT) ** 2 - 1.0)
     rhoe = osp[O_PE] / osp[O_FLE] - 1.0 if osp[O_FLE] > 0.0 else 0.0
     rho = max(rhof, rhoe)
     osp[O_RHO], osp[O_RHOF] = rho, rhof

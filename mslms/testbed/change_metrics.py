@@ -152,6 +152,9 @@ def online_report(r: SimResult) -> dict | None:
             "modelling_error_db": {"lines": me["lines"], "matrix": me["matrix"]},
         },
         "paths_over_time_db": me,
+        # per actuator, its column of the online model against the offline one (the actuator supervisor's view)
+        "actuator_paths": o["actuator_paths"],
+        "actuator_events": o["actuator_events"],
     }
 
 
