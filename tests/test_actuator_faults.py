@@ -144,6 +144,20 @@ def test_a_dead_actuator_is_isolated_probed_and_taken_back():
     assert np.all(c._section(K.S_AH) == 0.0)
 
 
+def test_the_controller_stops_when_every_actuator_is_isolated():
+    s = true_path(3)
+    c = build("cleaned", s.copy(), cmu=1e-3)
+    sp = c._section(K.S_SP).reshape(s.shape)
+    sp[:, 0] = 0.0
+    assert c.supervise_actuators() == [(0, "isolate")] and not c.diverged  # one left: go on with it
+    sp[:, 1] = 0.0
+    assert c.supervise_actuators() == [(1, "isolate")] and c.diverged
+    assert c.divergence.reason == "every actuator failed (all isolated by the actuator supervisor)"
+    y = c.update(np.ones(M), np.ones(2))
+    assert np.all(y == 0.0)  # a stopped controller drives nothing, the probe neither
+    assert c.supervise_actuators() == []
+
+
 def test_supervision_needs_online_identification_and_stops_when_paused():
     s = true_path(3)
     off = build("off", s.copy(), cmu=1e-3)

@@ -429,6 +429,10 @@ class Controller:
         if events:  # a known change of the plant: its levels now are the new normal the noise is scheduled on
             osp = self._section(K.S_OS)
             osp[K.O_FLF], osp[K.O_FLE] = osp[K.O_PF], osp[K.O_PE]
+        if all(h.isolated for h in self._actuators):  # nothing sane is left to control with: stop, as the kernels do
+            ib = self._ib
+            ib[K.I_DIV], ib[K.I_DIVK], ib[K.I_DIVWHY] = 1, ib[K.I_K], 9
+            self._section(K.S_Y)[:] = 0.0
         return events
 
     def actuator_health(self) -> list[dict[str, Any]]:

@@ -192,6 +192,7 @@ DIV_REASONS = {
     6: "non-finite reference input",
     7: "every error sensor failed (all isolated)",
     8: "the online control-path model ran away (non-finite)",
+    9: "every actuator failed (all isolated by the actuator supervisor)",
 }
 
 
