@@ -361,3 +361,31 @@ def test_exact_whole_period_window_preferred_to_a_longer_rounded_one():
     np.testing.assert_allclose(amp[:, 0], amps, rtol=1e-7)
     # no exact window within half the longest: the rounded longest is kept (f0 = 23.7 Hz)
     assert int(mm.tone_window(5000, [237.0], fs, 23.7)[0]) == round(11 * fs / 23.7)
+
+
+def test_mimo_impulse_response_recovers_a_known_multichannel_fir():
+    """Three outputs of four independent white inputs through known decaying FIRs (200 taps) plus output
+    noise 40 dB down: the multi-input H1 read back as 1024 taps is the true response, zero-padded, to
+    better than -30 dB, and its first 200 taps carry it (no wrap-around)."""
+    rng = np.random.default_rng(0)
+    L, M, n = 3, 4, 40_000
+    true = rng.standard_normal((L, M, 200)) * np.exp(-np.arange(200) / 40.0)
+    u = rng.standard_normal((n, M))
+    e = np.stack([sum(np.convolve(u[:, m], true[l, m])[:n] for m in range(M)) for l in range(L)], axis=1)
+    e += 0.01 * np.std(e) * rng.standard_normal(e.shape)
+    h = mm.mimo_impulse_response(u, e, 1024)
+    assert h.shape == (L, M, 1024)
+    pad = np.zeros_like(h)
+    pad[:, :, :200] = true
+    assert 10 * np.log10(np.sum((h - pad) ** 2) / np.sum(pad**2)) < -30.0
+    assert np.sum(h[:, :, 200:] ** 2) < 1e-3 * np.sum(h**2)
+
+
+def test_mimo_impulse_response_bad_input():
+    u = np.zeros((100, 4))
+    with pytest.raises(ValueError, match="e must have as many samples as u"):
+        mm.mimo_impulse_response(u, np.zeros((99, 2)), 16)
+    with pytest.raises(ValueError, match="segments of 64: at least as many as the 4 inputs"):
+        mm.mimo_impulse_response(u, np.zeros((100, 2)), 64)
+    with pytest.raises(ValueError, match="nperseg"):
+        mm.mimo_impulse_response(u, np.zeros((100, 2)), 1000)

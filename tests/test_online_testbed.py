@@ -59,7 +59,16 @@ def test_the_online_model_ends_near_the_changed_plants_path(bench_run):
     end = np.array(o["modelling_error_db"]["matrix"][-1])
     assert np.allclose(start, 0.0, atol=0.5), start  # |S - 2 S| / |S| = 1 with S the halved path
     # the offline model is 0 dB wrong after the change; the online one is re-identified to well below that
-    assert np.all(end < start - 10.0), (start, end)
+    # (the run measures it against a 4096-tap reference of the changed plant, not a fit of its own length)
+    assert np.all(end < start - 8.0), (start, end)
+    long_truth = o["true_paths"][1]
+    assert long_truth["identified_on"] == "the plant after soft"
+    assert (
+        matrix_error_db(
+            truth, tb._true_paths([(round(r.control_hz), tb.scene.changes[0])])[1][2], lines, r.control_hz
+        ).max()
+        < -15.0
+    )
 
 
 def test_snapshots_every_50_ms_of_the_on_window(bench_run):

@@ -2,7 +2,8 @@
 
 * :mod:`.tones`: per-line amplitudes by a single-bin DFT over whole periods, and their attenuation.
 * :mod:`.broadband`: band RMS from the record's FFT (Parseval), and its attenuation.
-* :mod:`.frf`: the H1 frequency-response estimator with coherence; closed-form SDOF transmissibility.
+* :mod:`.frf`: the H1 frequency-response estimator with coherence, its multi-input form as an impulse
+  response; closed-form SDOF transmissibility.
 * :mod:`.convergence`: running RMS and the time to settle within a tolerance of the final level.
 * :mod:`.effort`: RMS and peak drive, fraction of samples at a drive limit.
 
@@ -15,7 +16,14 @@ checks of :mod:`mslms.core.validation`), never mujoco, matplotlib or viser.
 from .broadband import band_rms, broadband_attenuation_db
 from .convergence import convergence_time_s, running_rms
 from .effort import effort
-from .frf import FRF, frf_magnitude_db, h1_frf, sdof_force_transmissibility, sdof_force_transmissibility_semi_implicit
+from .frf import (
+    FRF,
+    frf_magnitude_db,
+    h1_frf,
+    mimo_impulse_response,
+    sdof_force_transmissibility,
+    sdof_force_transmissibility_semi_implicit,
+)
 from .tones import tone_amplitudes, tone_attenuation_db, tone_phasors, tone_window
 
 __all__ = [
@@ -26,6 +34,7 @@ __all__ = [
     "effort",
     "frf_magnitude_db",
     "h1_frf",
+    "mimo_impulse_response",
     "running_rms",
     "sdof_force_transmissibility",
     "sdof_force_transmissibility_semi_implicit",

@@ -1,4 +1,5 @@
-"""Frequency response functions: the H1 estimator, and the closed-form SDOF force transmissibility.
+"""Frequency response functions: the H1 estimator (one input, and several at once), and the closed-form SDOF
+force transmissibility.
 
 H1 (Welch averages of ``nperseg``-sample segments, each detrended by its mean and windowed)
 
@@ -100,6 +101,58 @@ def h1_frf(x: Any, y: Any, fs_hz: float, nperseg: int = 1024, overlap: float = 0
         h = np.where(sxx > 0.0, sxy / sxx, np.nan)
         coh = np.where((sxx > 0.0) & (syy > 0.0), np.abs(sxy) ** 2 / (sxx * syy), np.nan)
     return FRF(freq_hz=freq, h=h, coherence=np.minimum(coh, 1.0))
+
+
+def mimo_impulse_response(u: Any, e: Any, nperseg: int, overlap: float = 0.5) -> np.ndarray:
+    """The impulse response of a system with M inputs and L outputs from a record of both, through the
+    multi-input H1 estimate H(f) = G_eu(f) G_uu(f)^-1 (Welch, Hann segments, mean removed) and an inverse
+    FFT to ``nperseg`` taps.
+
+    Unlike a least-squares FIR of the same record, its length costs no more than the FFTs: it serves as the
+    reference a short model is measured against (``nperseg`` must exceed the system's memory, else the
+    response wraps around; the inputs must excite every frequency, e.g. independent white noise).
+
+    Parameters
+    ----------
+    u : array_like, shape (n, M)
+        Inputs.
+    e : array_like, shape (n, L)
+        Outputs, sample j paired with input j (tap 0 is the same-sample response).
+    nperseg : int
+        Segment length and number of taps, in [2, n].
+    overlap : float
+        Segment overlap as a fraction of ``nperseg``, in [0, 1).
+
+    Returns
+    -------
+    ndarray, shape (L, M, nperseg)
+    """
+    uv, ev = as_channels("u", u), as_channels("e", e)
+    n = uv.shape[0]
+    if ev.shape[0] != n:
+        raise ValueError(f"e must have as many samples as u ({n}), got shape {ev.shape}")
+    nperseg = check_int("nperseg", nperseg, 2, n)
+    overlap = check_float("overlap", overlap, 0.0, 1.0, high_open=True)
+    step = max(1, nperseg - min(math.floor(overlap * nperseg + 0.5), nperseg - 1))
+    starts = range(0, n - nperseg + 1, step)
+    if len(starts) < uv.shape[1]:
+        raise ValueError(
+            f"a record of {n} samples gives {len(starts)} segments of {nperseg}: at least as many as the "
+            f"{uv.shape[1]} inputs are needed to separate them"
+        )
+    win = scipy.signal.get_window("hann", nperseg)[:, None]
+    guu = np.zeros((nperseg // 2 + 1, uv.shape[1], uv.shape[1]), complex)
+    geu = np.zeros((nperseg // 2 + 1, ev.shape[1], uv.shape[1]), complex)
+    for a in starts:
+        su, se = uv[a : a + nperseg], ev[a : a + nperseg]
+        fu = np.fft.rfft((su - su.mean(axis=0)) * win, axis=0)  # (nf, M)
+        fe = np.fft.rfft((se - se.mean(axis=0)) * win, axis=0)  # (nf, L)
+        guu += np.conj(fu)[:, :, None] * fu[:, None, :]
+        geu += fe[:, :, None] * np.conj(fu)[:, None, :]
+    # e = H u: G_eu = H P with P[i, j] = U_i conj(U_j) = guu[j, i], so guu H^T = G_eu^T per frequency
+    h = np.linalg.solve(guu, np.swapaxes(geu, 1, 2))  # (nf, M, L) = H^T
+    ir = np.fft.irfft(np.swapaxes(h, 1, 2), n=nperseg, axis=0)  # (nperseg, L, M)
+    return np.ascontiguousarray(np.moveaxis(ir, 0, 2))
 
 
 def frf_magnitude_db(frf: FRF) -> np.ndarray:

@@ -88,13 +88,9 @@ def _fit_db(e: np.ndarray, pred: np.ndarray) -> np.ndarray:
     return 10.0 * np.log10(np.sum((e - pred) ** 2, axis=0) / np.maximum(np.sum(e**2, axis=0), 1e-300))
 
 
-def identify_control_path(
-    loop: ClosedLoop, n_ticks: int, probe_rms_v: float, taps: int, na: int, nb: int, holdout: float, seed: int
-) -> PathIdentification:
-    """Probe every actuator at once with independent white noise from the plant's current state.
-
-    The plant state is restored afterwards, so identification does not disturb the run that follows.
-    """
+def probe_record(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Independent seeded white noise on every actuator through ``loop`` from the plant's current state (which
+    is restored afterwards): the drive at tick j (n_ticks, M) and the error sampled at tick j + 1 (n_ticks, L)."""
     plant = loop.plant
     state = plant.get_state()
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
@@ -105,7 +101,28 @@ def identify_control_path(
     rec = loop.run(n_ticks + 1, probe=probe)
     plant.set_state(state)
     loop.reset()
-    u, e = rec.computed[:-1], rec.error[1:]  # drive at tick j, error sampled at tick j + 1
+    return rec.computed[:-1], rec.error[1:]
+
+
+def reference_path(loop: ClosedLoop, probe_rms_v: float, seed: int, taps: int = 4096, segments: int = 15) -> np.ndarray:
+    """The control path through ``loop`` as long as ``taps`` (L, M, taps), for measuring a shorter model
+    against: a probe of ``segments`` half-overlapping segments read by the multi-input H1
+    (:func:`mslms.metrics.mimo_impulse_response`).  A least-squares FIR of the model's own length would hide
+    the model's truncation (on gearbox_plant_change a 128-tap fit is 8-10 dB off at the mesh lines)."""
+    from ..metrics import mimo_impulse_response
+
+    u, e = probe_record(loop, taps * (segments + 1) // 2, probe_rms_v, seed)
+    return mimo_impulse_response(u, e, taps)
+
+
+def identify_control_path(
+    loop: ClosedLoop, n_ticks: int, probe_rms_v: float, taps: int, na: int, nb: int, holdout: float, seed: int
+) -> PathIdentification:
+    """Probe every actuator at once with independent white noise from the plant's current state.
+
+    The plant state is restored afterwards, so identification does not disturb the run that follows.
+    """
+    u, e = probe_record(loop, n_ticks, probe_rms_v, seed)
     n_fit = round(u.shape[0] * (1.0 - holdout))
     h = fit_fir(u[:n_fit], e[:n_fit], taps)
     arx = ARXModel.fit(u[:n_fit], e[:n_fit], na, nb)

@@ -29,7 +29,7 @@ from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Ta
 from . import records
 from .change_metrics import line_labels
 from .faults import LoopFaults, faulted_paths
-from .identify import PathIdentification, identify_control_path, linearization_check
+from .identify import PathIdentification, identify_control_path, linearization_check, reference_path
 from .loop import ClosedLoop
 from .online_track import OnlineTrack
 from .records import RunRecords
@@ -316,7 +316,7 @@ class Testbed:
         online = None
         if track is not None:
             online = track.finish(
-                faulted_paths(self._true_paths(changes, ident), loop.faults, n),
+                faulted_paths(self._true_paths(changes), loop.faults, n),
                 self.tachometer().orders,
                 self._order_labels(gen),
                 plant.error_names,
@@ -376,17 +376,20 @@ class Testbed:
         plant.settle(self.scene.sim.settle_s)
         return plant
 
-    def _true_paths(self, changes: list, ident: PathIdentification) -> list:
-        """(first tick, what, FIR) of the run's true control path: identified offline on the scene's plant,
-        then on the plant after each change (the online model is measured against these)."""
-        p = self.scene.plant
-        nominal = p.mass_scale == 1.0 and p.stiffness_scale == 1.0
-        first = ident if nominal else self.identify_on(self.loop(self.plant()))
-        out = [(0, "the scene's plant", first.path.fir)]
+    def _true_paths(self, changes: list) -> list:
+        """(first tick, what, FIR) of the run's true control path, measured offline (:func:`reference_path`,
+        4096 taps: not the model's length) on the scene's plant, then on the plant after each change (the
+        online model is measured against these)."""
+        idn = self.scene.identification
+        seed = self.scene.sim.seed + 1  # a probe of its own: not the noise the controller's model was fitted to
+
+        def path(plant):
+            return reference_path(self.loop(plant), idn.probe_rms_v, seed)
+
+        out = [(0, "the scene's plant", path(self.plant()))]
         for k in sorted({k for k, _ in changes}):
             names = ", ".join(c.name for kk, c in changes if kk == k)
-            idn = self.identify_on(self.loop(self._changed_plant(changes, k)))
-            out.append((k, f"the plant after {names}", idn.path.fir))
+            out.append((k, f"the plant after {names}", path(self._changed_plant(changes, k))))
         return out
 
     def _passive_after(self, changes: list, n_off: int) -> dict:
