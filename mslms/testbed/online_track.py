@@ -4,9 +4,10 @@ During the on window the testbed stops the loop every ``SNAPSHOT_S`` and keeps t
 so far and the controller's online state (noise level, the model's estimate of the noise at the sensors,
 the modelling and control errors against their floors); every ``refresh_s`` it asks the controller to
 redesign its model-based parts (MPSMC's gains, the sliding-mode direction) from the online model.  After
-the run each snapshot is compared with the true path of the plant as it was then: the path identified
-offline (white-noise probe, :func:`~mslms.testbed.identify.identify_control_path`) on the scene's plant,
-and again on the plant with the changes applied, settled anew.
+the run each snapshot is compared with the true path of the plant as it was then: a 4096-tap response
+measured offline (white-noise probe, :func:`~mslms.testbed.identify.reference_path`) on the scene's plant,
+and again on the plant with the changes applied, settled anew, with the actuator faults active then
+(:func:`~mslms.testbed.faults.faulted_paths`).
 """
 
 from __future__ import annotations
