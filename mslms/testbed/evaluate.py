@@ -105,33 +105,27 @@ def summarize(r: SimResult) -> dict:
 
 def _faults(r: SimResult) -> dict | None:
     """What was injected (times from the start of the excited run, s) and what the controller did about each
-    sensor (isolated, why, when); None for a scene without faults and without isolations."""
+    sensor and, supervised through the online model, each actuator (isolated, why, when); None for a scene
+    without faults and without isolations."""
     injected = [asdict(f) | {"end_s": f.end_s or None} for f in r.scene.active_faults]
-    sensors = []
-    for h in r.sensor_health:
-        sensors.append(
-            {
-                "sensor": h["sensor"],
-                "isolated_at_end": h["isolated"],
-                "isolations": h["isolations"],
-                "reason": h["reason"],
-                "first_isolated_s": None
-                if h["first_isolated"] is None
-                else round(h["first_isolated"] / r.control_hz, 6),
-                "last_change_s": None if h["last_change"] is None else round(h["last_change"] / r.control_hz, 6),
-            }
-        )
-    actuators = [
-        {
-            "actuator": h["actuator"],
+
+    def isolation(h: dict, key: str) -> dict:
+        def at_s(k):
+            return None if k is None else round(k / r.control_hz, 6)
+
+        return {
+            key: h[key],
             "isolated_at_end": h["isolated"],
             "isolations": h["isolations"],
             "reason": h["reason"],
-            "first_isolated_s": None if h["first_isolated"] is None else round(h["first_isolated"] / r.control_hz, 6),
-            "last_change_s": None if h["last_change"] is None else round(h["last_change"] / r.control_hz, 6),
-            "path_level_db_at_end": finite_or_none(h["level_db"], 2),
-            "path_gain_at_end": finite_or_none(h["gain"], 4),
+            "first_isolated_s": at_s(h["first_isolated"]),
+            "last_change_s": at_s(h["last_change"]),
         }
+
+    sensors = [isolation(h, "sensor") for h in r.sensor_health]
+    actuators = [
+        isolation(h, "actuator")
+        | {"path_level_db_at_end": finite_or_none(h["level_db"], 2), "path_gain_at_end": finite_or_none(h["gain"], 4)}
         for h in r.actuator_health
     ]
     if not injected and not any(s["isolations"] for s in sensors + actuators):
@@ -206,28 +200,19 @@ def tone_table(summary: dict) -> str:
             lines.append(
                 f"fault injected: {f['name']}: {f['target']} {f['channel']} {f['kind']} from {f['start_s']:g} s{end}"
             )
-        for h in faults["sensors"]:
-            if h["isolations"]:
-                lines.append(
-                    f"sensor {h['sensor']}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
-                    + (
-                        "still isolated at the end"
-                        if h["isolated_at_end"]
-                        else f"taken back at {h['last_change_s']:g} s"
+        stacks = faults["actuators"] if isinstance(faults["actuators"], list) else []
+        for kind, key, rows in (("sensor", "sensor", faults["sensors"]), ("actuator", "actuator", stacks)):
+            for h in rows:
+                if h["isolations"]:
+                    lines.append(
+                        f"{kind} {h[key]}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
+                        + (
+                            "still isolated at the end"
+                            if h["isolated_at_end"]
+                            else f"taken back at {h['last_change_s']:g} s"
+                        )
+                        + (f", {h['isolations']} isolations" if h["isolations"] > 1 else "")
                     )
-                    + (f", {h['isolations']} isolations" if h["isolations"] > 1 else "")
-                )
-        for h in faults["actuators"] if isinstance(faults["actuators"], list) else []:
-            if h["isolations"]:
-                lines.append(
-                    f"actuator {h['actuator']}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
-                    + (
-                        "still isolated at the end"
-                        if h["isolated_at_end"]
-                        else f"taken back at {h['last_change_s']:g} s"
-                    )
-                    + (f", {h['isolations']} isolations" if h["isolations"] > 1 else "")
-                )
     return "\n".join(lines)
 
 

@@ -493,32 +493,29 @@ class Testbed:
         return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
 
 
-def _health(ctrl, names, n_off: int) -> list[dict]:
-    """The controller's sensor health report with names and global sample indices (``[]``: none kept)."""
-    if ctrl is None or not hasattr(ctrl, "sensor_health"):
-        return []
+def _channel_report(reports: list[dict], names, key: str, n_off: int) -> list[dict]:
+    """A controller's per-channel report (sensor health, actuator supervision) with the channel's name under
+    ``key`` and global sample indices (the controller counts from switch-on)."""
     out = []
-    for name, h in zip(names, ctrl.sensor_health(), strict=False):
-        h = dict(h, sensor=name)
+    for name, h in zip(names, reports, strict=False):
+        h = dict(h, **{key: name})
         for k in ("first_isolated", "last_change"):
             if h[k] is not None:
-                h[k] += n_off  # the controller counts from switch-on
+                h[k] += n_off
         out.append(h)
     return out
+
+
+def _health(ctrl, names, n_off: int) -> list[dict]:
+    """The controller's sensor health report (``[]``: none kept)."""
+    if ctrl is None or not hasattr(ctrl, "sensor_health"):
+        return []
+    return _channel_report(ctrl.sensor_health(), names, "sensor", n_off)
 
 
 def _actuator_health(ctrl, names, n_off: int) -> list[dict]:
-    """The supervisor's actuator report with names and global sample indices (``[]``: not supervised)."""
-    if ctrl is None:
-        return []
-    out = []
-    for name, h in zip(names, ctrl.actuator_health(), strict=False):
-        h = dict(h, actuator=name)
-        for k in ("first_isolated", "last_change"):
-            if h[k] is not None:
-                h[k] += n_off  # the controller counts from switch-on
-        out.append(h)
-    return out
+    """The supervisor's actuator report (``[]``: not supervised)."""
+    return [] if ctrl is None else _channel_report(ctrl.actuator_health(), names, "actuator", n_off)
 
 
 class SimulationError(ValueError):
