@@ -142,6 +142,18 @@ def test_bad_method_in_a_scene_names_the_key():
         load_scene(BENCH, [("transmissibility.method", "fft")])
 
 
+def test_the_cli_offers_every_method_the_scene_accepts(capsys):
+    """The CLI lists the methods itself (it imports lazily): the same set as the scene's."""
+    from mslms.cli import main
+    from mslms.testbed.scene import TRANSMISSIBILITY_METHODS
+
+    with pytest.raises(SystemExit):
+        main(["transmissibility", "bench_strut", "--method", "fft"])
+    err = capsys.readouterr().err
+    offered = err.split("(choose from ", 1)[1].split(")", 1)[0].replace("'", "").split(", ")
+    assert tuple(offered) == TRANSMISSIBILITY_METHODS
+
+
 @pytest.mark.parametrize(("mass_scale", "stiffness_scale"), [(2.0, 1.0), (1.0, 2.0), (0.5, 1.5)])
 def test_mass_and_stiffness_scales_move_the_bench_resonance_as_the_closed_form_says(bench, mass_scale, stiffness_scale):
     """fn = sqrt(k / m) / 2π: the scales change the dynamics, not only the fields (a changed mass needs the
