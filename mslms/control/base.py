@@ -234,7 +234,7 @@ class Controller:
             if path is None:
                 raise ValueError(f"online path identification for {self.name!r} needs an initial path model (path=...)")
             self.path = ControlPath(fir=resized_fir(path.fir, self.online.taps))  # the exact ARX form no longer holds
-        self._actuators = [ActuatorHealth() for _ in range(self.n_act)] if self.online.on else []
+        self._actuators: list[ActuatorHealth] = []  # one per actuator with online identification (_reset_online)
         if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
             raise ValueError(
                 f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "

@@ -52,6 +52,11 @@ class FRF:
     coherence: np.ndarray
 
 
+def _noverlap(overlap: float, nperseg: int) -> int:
+    """Samples two Welch segments share: the fraction ``overlap`` of ``nperseg``, rounded, at most nperseg - 1."""
+    return min(math.floor(overlap * nperseg + 0.5), nperseg - 1)
+
+
 def h1_frf(x: Any, y: Any, fs_hz: float, nperseg: int = 1024, overlap: float = 0.5, window: str = "hann") -> FRF:
     """H1 estimate of the FRF from the input x to each output column of y.
 
@@ -91,7 +96,7 @@ def h1_frf(x: Any, y: Any, fs_hz: float, nperseg: int = 1024, overlap: float = 0
         win = scipy.signal.get_window(window, nperseg)
     except ValueError as exc:
         raise ValueError(f"window must be a window name scipy.signal.get_window knows, got {window!r}") from exc
-    noverlap = min(math.floor(overlap * nperseg + 0.5), nperseg - 1)
+    noverlap = _noverlap(overlap, nperseg)
     kw = dict(fs=fs_hz, window=win, nperseg=nperseg, noverlap=noverlap, detrend="constant", axis=0)
     freq, sxx = scipy.signal.welch(xv, **kw)
     _, syy = scipy.signal.welch(ys, **kw)
@@ -133,7 +138,7 @@ def mimo_impulse_response(u: Any, e: Any, nperseg: int, overlap: float = 0.5) ->
         raise ValueError(f"e must have as many samples as u ({n}), got shape {ev.shape}")
     nperseg = check_int("nperseg", nperseg, 2, n)
     overlap = check_float("overlap", overlap, 0.0, 1.0, high_open=True)
-    step = max(1, nperseg - min(math.floor(overlap * nperseg + 0.5), nperseg - 1))
+    step = nperseg - _noverlap(overlap, nperseg)
     starts = range(0, n - nperseg + 1, step)
     if len(starts) < uv.shape[1]:
         raise ValueError(

@@ -201,11 +201,11 @@ def tone_table(summary: dict) -> str:
                 f"fault injected: {f['name']}: {f['target']} {f['channel']} {f['kind']} from {f['start_s']:g} s{end}"
             )
         stacks = faults["actuators"] if isinstance(faults["actuators"], list) else []
-        for kind, key, rows in (("sensor", "sensor", faults["sensors"]), ("actuator", "actuator", stacks)):
+        for key, rows in (("sensor", faults["sensors"]), ("actuator", stacks)):
             for h in rows:
                 if h["isolations"]:
                     lines.append(
-                        f"{kind} {h[key]}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
+                        f"{key} {h[key]}: isolated at {h['first_isolated_s']:g} s ({h['reason']}), "
                         + (
                             "still isolated at the end"
                             if h["isolated_at_end"]

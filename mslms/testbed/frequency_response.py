@@ -92,34 +92,34 @@ def _paths_from_outputs(plant, out: dict, anti) -> dict[str, np.ndarray]:
     return h
 
 
-def linear_frf(testbed: Testbed, freq_hz: np.ndarray) -> dict[str, np.ndarray]:
-    """The linearisation's response of every transmissibility path at ``freq_hz`` (nf,): {label: complex (nf,)}."""
-    plant = testbed.plant()
-    A, B, C, D = plant.linearize(LINEARIZE_EPS)
+def _state_space_paths(plant, abcd, s: np.ndarray, anti: np.ndarray) -> dict[str, np.ndarray]:
+    """Every transmissibility path of the state-space model ``abcd`` = (A, B, C, D) at the points ``s`` (nf,)
+    of its transfer variable (z for a discrete model, j 2 pi f for a continuous one); ``anti`` the error
+    channels' filter there."""
+    A, B, C, D = abcd
     exc = plant.actuator_ids(plant.excitation_names)
     b = B[:, exc] @ plant.excitation_gains  # the mesh force through every excitation channel
     dvec = D[:, exc] @ plant.excitation_gains
-    z = np.exp(2j * np.pi * np.asarray(freq_hz, float) * plant.dt)
     eye = np.eye(A.shape[0])
-    x = np.stack([np.linalg.solve(zk * eye - A, b) for zk in z])  # (nf, nx)
-    rows = _channel_rows(plant)
-    out = {ch: x @ C[r] + dvec[r] for ch, r in rows.items()}
-    return _paths_from_outputs(plant, out, _antialias(testbed, plant, z))
+    x = np.stack([np.linalg.solve(sk * eye - A, b) for sk in s])  # (nf, nx)
+    out = {ch: x @ C[r] + dvec[r] for ch, r in _channel_rows(plant).items()}
+    return _paths_from_outputs(plant, out, anti)
+
+
+def linear_frf(testbed: Testbed, freq_hz: np.ndarray) -> dict[str, np.ndarray]:
+    """The linearisation's response of every transmissibility path at ``freq_hz`` (nf,): {label: complex (nf,)}."""
+    plant = testbed.plant()
+    z = np.exp(2j * np.pi * np.asarray(freq_hz, float) * plant.dt)
+    return _state_space_paths(plant, plant.linearize(LINEARIZE_EPS), z, _antialias(testbed, plant, z))
 
 
 def continuous_frf(testbed: Testbed, freq_hz: np.ndarray) -> dict[str, np.ndarray]:
     """The continuous-time linearisation's response of every transmissibility path at ``freq_hz`` (nf,):
     {label: complex (nf,)}."""
     plant = testbed.plant()
-    A, B, C, D = plant.linearize_continuous(LINEARIZE_EPS)
-    exc = plant.actuator_ids(plant.excitation_names)
-    b = B[:, exc] @ plant.excitation_gains
-    dvec = D[:, exc] @ plant.excitation_gains
     f = np.asarray(freq_hz, float)
-    eye = np.eye(A.shape[0])
-    x = np.stack([np.linalg.solve(2j * np.pi * fk * eye - A, b) for fk in f])
-    out = {ch: x @ C[r] + dvec[r] for ch, r in _channel_rows(plant).items()}
-    return _paths_from_outputs(plant, out, _antialias_analogue(testbed, f))
+    abcd = plant.linearize_continuous(LINEARIZE_EPS)
+    return _state_space_paths(plant, abcd, 2j * np.pi * f, _antialias_analogue(testbed, f))
 
 
 def _slowest_decay_s(plant) -> float:
