@@ -960,7 +960,7 @@ def _online_model(cfg, ib, st, e, t):
         # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
         # extreme, would otherwise never learn)
         share = max(min(1.0, osp[O_PSV] / osp[O_PF]) if osp[O_PF] > 0.0 else 0.0, SHARE_MIN)
-        osp[O_MUS] = (osp[O_MUMIN] + (osp[O_MUMAX] - osp[O_MUMIN]) * x) * share
+        osp[O_MUS] = osp[O_MUMIN] * share + (osp[O_MUMAX] - osp[O_MUMIN]) * x
         if osp[O_SETTLE] > 0.0 and not still:
             osp[O_SETTLE] -= 1.0
             osp[O_MUS] = 0.0

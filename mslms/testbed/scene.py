@@ -180,6 +180,10 @@ class ControllerSection:
     online_noise_floor_db: float = -3.0
     online_trigger_db: float = 3.0
     online_min_noise_db: float = -60.0
+    online_cancel_mu: float = 0.003
+    online_holdoff_samples: int = 6000
+    online_identify_samples: int = 10000
+    online_model_floor_db: float = -13.0
     online_refresh_s: float = 0.25
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
