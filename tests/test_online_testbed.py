@@ -111,6 +111,10 @@ def test_a_fixed_model_run_has_no_online_record_and_the_cli_writes_the_figure(tm
         ("controller.online_mu", 2.5, r"online_mu = 2.5 is invalid; must be in \(0, 2\)"),
         ("controller.online_noise_v", 0.0, "online_noise_v = 0.0 is invalid"),
         ("controller.online_refresh_s", -1.0, "online_refresh_s = -1.0 is invalid"),
+        ("controller.online_cancel_mu", 2.0, r"online_cancel_mu = 2.0 is invalid; must be in \(0, 2\)"),
+        ("controller.online_holdoff_samples", -1, "online_holdoff_samples = -1 is invalid"),
+        ("controller.online_identify_samples", 0, "online_identify_samples = 0 is invalid"),
+        ("controller.online_model_floor_db", 3.0, "online_model_floor_db = 3.0 is invalid"),
     ],
 )
 def test_bad_online_settings_are_one_line_errors(key, value, match):

@@ -27,8 +27,10 @@ Schemes
     controller has stood still for ``holdoff_samples`` (the slow cancelling filter settling on the steady
     tones: a tone left in the modelling error would be learnt into the model at its own frequency), an
     identification ends when the modelling error is back at its floor or after ``identify_samples``, and the
-    model is then held for as long while the controller converges on it.  Otherwise the step is ``mu_min``
-    times the noise's share of the modelling error.
+    model is then held for as long while the controller converges on it.  The large step is ``mu`` times the
+    excess of the modelling error over its floor as a fraction of it (what sat at the floor is interference,
+    what rose above it is the model's error); the refining step at rest is ``mu_min`` times the noise's share
+    of the modelling error.
 
 In both schemes the controller adapts on e - Ŝ v: the model's estimate of the noise is taken out of the
 error it descends.

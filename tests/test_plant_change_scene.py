@@ -1,0 +1,56 @@
+"""gearbox_plant_change held to what it is for (the targets of online path identification), not to numbers
+copied from a run:
+
+* with the path model fixed, the change breaks FxLMS: the run diverges after the change, and says so;
+* with online identification (the scene's default), every referenced line is back to 30 dB at every foot
+  within 2 s of the change and stays there, nothing diverges, and the auxiliary noise, scheduled down, costs
+  at most 3 dB at any foot at the end.
+
+The model error at the mesh lines (the issue's third target, below -20 dB) is not asserted: a 128-tap model
+does not get there on this plant (docs/testbed.md gives the measured figures and why).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mslms.testbed.evaluate import summarize
+from mslms.testbed.scene import load_scene
+from mslms.testbed.testbed import Testbed
+
+SCENE = Path(__file__).resolve().parents[1] / "scenes" / "gearbox_plant_change.toml"
+
+
+def _summary(overrides=()):
+    return summarize(Testbed(load_scene(SCENE, list(overrides))).run())
+
+
+@pytest.fixture(scope="module")
+def online():
+    return _summary()
+
+
+def test_a_fixed_model_diverges_after_the_change_and_the_run_says_so():
+    s = _summary([("controller.online_path", "off")])
+    assert s["diverged"]
+    change_s = s["changes"][0]["at_s"]
+    assert change_s < s["divergence"]["time_s"] < change_s + 2.0
+    assert s["changes"][0]["recovered_after_s"] is None
+
+
+def test_online_identification_brings_every_line_back_within_2_s(online):
+    assert not online["diverged"]
+    (c,) = online["changes"]
+    assert c["recovered_after_s"] is not None and c["recovered_after_s"] <= 2.0, c["recovered_after_s"]
+    after = c["attenuation_after_db"]  # 2 s after the change, against the changed plant's passive level
+    assert set(after) == {"1xGM", "1xGM-1xS", "1xGM+1xS"}
+    worst = min(min(per_foot.values()) for per_foot in after.values())
+    assert worst >= 30.0, after
+
+
+def test_the_noise_is_scheduled_down_to_at_most_3_db_at_the_feet(online):
+    end = online["online_path"]["at_end"]
+    assert end["noise_v"] < 0.5 * online["online_path"]["noise_v_full"]
+    assert max(end["noise_cost_db"].values()) <= 3.0, end["noise_cost_db"]
