@@ -960,8 +960,9 @@ def _online_model(cfg, ib, st, e, t):
         # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
         # extreme, would otherwise never learn).  The share scales the slow refinement only: during an
         # identification the excess x over the floor is already the model's error's part of f (what sat at the
-        # floor is interference), so x alone sets the large step; scaled by the share as well, which is small
-        # exactly when the model is most wrong, re-identification on gearbox_plant_change took 0.7 s, not 0.4
+        # floor is interference), so x alone sets the large step (scaled by the share as well, which is small
+        # exactly when the model is most wrong, re-identification on gearbox_plant_change took 0.5 s of large
+        # steps to get where it now gets in 0.2 s)
         share = max(min(1.0, osp[O_PSV] / osp[O_PF]) if osp[O_PF] > 0.0 else 0.0, SHARE_MIN)
         osp[O_MUS] = osp[O_MUMIN] * share + (osp[O_MUMAX] - osp[O_MUMIN]) * x
         if osp[O_SETTLE] > 0.0 and not still:
