@@ -2,11 +2,11 @@
 
 The online model is an NLMS filter driven by white auxiliary noise; in the mean it converges to the Wiener
 solution for the spectrum of the noise it learns from.  This script measures the scene's true control path
-as a 4096-tap response (:func:`mslms.testbed.identify.reference_path`, the same truth the runs are measured
-against) on the scene's plant and on the plant with every ``[changes]`` entry applied, and prints the matrix
-error 10 log10 ||S - Ŝ||² / ||S||² at the referenced lines of the Wiener FIR of each length, for white noise
-and for white noise with a notch of ±``--notch-hz`` at each line (the "cleaned" scheme's cancelling filter,
-idealised: what it removes from the modelling error there, the model cannot learn from).
+as a 4096-tap response (:meth:`mslms.testbed.testbed.Testbed.true_paths`, the same truth the runs are
+measured against) on the scene's plant and on the plant with every ``[changes]`` entry applied, and prints
+the matrix error 10 log10 ||S - Ŝ||² / ||S||² at the referenced lines of the Wiener FIR of each length, for
+white noise and for white noise with a notch of ±``--notch-hz`` at each line (the "cleaned" scheme's
+cancelling filter, idealised: what it removes from the modelling error there, the model cannot learn from).
 
 Run by hand:  python scripts/online_model_limits.py [scene.toml] [--taps 128 256 512] [--notch-hz 5]
 """
@@ -19,7 +19,6 @@ import numpy as np
 from scipy.linalg import solve_toeplitz
 
 from mslms.control.online import matrix_error_db
-from mslms.testbed.identify import reference_path
 from mslms.testbed.scene import load_scene
 from mslms.testbed.testbed import Testbed
 
@@ -55,25 +54,18 @@ def main() -> None:
     tb = Testbed(scene)
     fs = tb.identification.control_hz
     lines = list(tb.line_frequencies(fs)["feedforward_hz"])
-    seed = scene.sim.seed + 1
-    plants = [("the scene's plant", tb.plant())]
-    if scene.changes:
-        changed = tb.plant(settle=False)
-        for c in scene.changes:
-            changed.apply_change(c.what, c.target, c.scale)
-        changed.settle(scene.sim.settle_s)
-        plants.append(("with every change", changed))
+    # the truths the runs are measured against, on the scene's plant and with every change applied at once
+    truths = tb.true_paths([(1, c) for c in scene.changes])
     print(f"{scene.name}: matrix error at the lines {', '.join(f'{f:.1f}' for f in lines)} Hz, dB")
-    print(f"{'plant':20s} {'taps':>5s}  {'white':>24s}  {f'white, ±{a.notch_hz:g} Hz notch':>24s}")
-    for label, plant in plants:
-        truth = reference_path(tb.loop(plant), scene.identification.probe_rms_v, seed)
+    print(f"{'plant':28s} {'taps':>5s}  {'white':>24s}  {f'white, ±{a.notch_hz:g} Hz notch':>24s}")
+    for _, label, truth in truths:
         for taps in a.taps:
             cells = []
             for notch in (0.0, a.notch_hz):
                 acf = noise_autocorrelation(lines, notch, fs, truth.shape[2] + taps)
                 err = matrix_error_db(wiener_fir(truth, acf, taps), truth, lines, fs)
                 cells.append(" ".join(f"{x:7.1f}" for x in err))
-            print(f"{label:20s} {taps:5d}  {cells[0]:>24s}  {cells[1]:>24s}")
+            print(f"{label:28s} {taps:5d}  {cells[0]:>24s}  {cells[1]:>24s}")
 
 
 if __name__ == "__main__":

@@ -65,7 +65,7 @@ def test_the_online_model_ends_near_the_changed_plants_path(bench_run):
     assert long_truth["identified_on"] == "the plant after soft"
     assert (
         matrix_error_db(
-            truth, tb._true_paths([(round(r.control_hz), tb.scene.changes[0])])[1][2], lines, r.control_hz
+            truth, tb.true_paths([(round(r.control_hz), tb.scene.changes[0])])[1][2], lines, r.control_hz
         ).max()
         < -15.0
     )

@@ -316,7 +316,7 @@ class Testbed:
         online = None
         if track is not None:
             online = track.finish(
-                faulted_paths(self._true_paths(changes), loop.faults, n),
+                faulted_paths(self.true_paths(changes), loop.faults, n),
                 self.tachometer().orders,
                 self._order_labels(gen),
                 plant.error_names,
@@ -376,7 +376,7 @@ class Testbed:
         plant.settle(self.scene.sim.settle_s)
         return plant
 
-    def _true_paths(self, changes: list) -> list:
+    def true_paths(self, changes: list) -> list:
         """(first tick, what, FIR) of the run's true control path, measured offline (:func:`reference_path`,
         4096 taps: not the model's length) on the scene's plant, then on the plant after each change (the
         online model is measured against these)."""
