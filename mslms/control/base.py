@@ -132,6 +132,7 @@ class Divergence:
 
 
 _STATE_SECTIONS = (
+    K.S_OW,
     K.S_W,
     K.S_RBUF,
     K.S_XF,
@@ -278,6 +279,8 @@ class Controller:
         ib[K.I_HLTH] = int(self.watchdog.isolate_sensors)
         ib[K.I_ONL] = SCHEMES.index(self.online.scheme)  # the order of K.ONL_*
         ib[K.I_OSEED], ib[K.I_OTH], ib[K.I_OACT] = self.online.seed, th, 1
+        ib[K.I_OWIN] = self.online.identify_samples if self.online.refit and th else 0
+        ib[K.I_OJUMP] = int(self.online.refit_weights)
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         offsets[1:] = np.cumsum([math.prod(shape) for shape in K.section_shapes(ib)])
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets

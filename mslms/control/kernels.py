@@ -31,7 +31,9 @@ I_NLINE = 21  # MPSMC "lines" predictor: number of modelled lines K (oscillator 
 I_HLTH, I_NISO = 22, 23  # sensor health monitoring on; sensors isolated now
 I_ONL, I_OSEED, I_OTH = 24, 25, 26  # online path identification: scheme, noise seed, cancelling-filter taps
 I_OACT = 27  # online identification active (1) or paused (0: no noise, the model held)
-I_OFF = 28  # offsets of the float sections start here
+I_OWIN = 28  # the refit's record: samples of one identification it holds (0: no least-squares refit)
+I_OJUMP = 29  # the refit also solves the feedforward weights on its record (1) or leaves them to adapt (0)
+I_OFF = 30  # offsets of the float sections start here
 
 # feedforward rules
 FF_NONE, FF_LMS, FF_NLMS, FF_SMLMS1 = 0, 1, 2, 3
@@ -89,6 +91,8 @@ State = namedtuple(
         "eo",  # the error less the model's estimate of the noise in it (L,), online identification only
         "os",  # online identification settings and state (N_OS,)
         "ah",  # actuator health, one row per actuator (M, N_AH), online identification only
+        "ow",  # the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
+        "og",  # the refit's normal equations, its conjugate-gradient vectors, the tones (n + 5, n), n = M Ls + R
     ],
 )
 (
@@ -128,6 +132,8 @@ State = namedtuple(
     S_EO,
     S_OS,
     S_AH,
+    S_OW,
+    S_OG,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -150,7 +156,13 @@ O_SIGMA, O_MUMAX, O_MUMIN, O_HMU, O_PC, O_RISE, O_BETA, O_G2MIN, O_KAPPA, O_DEAD
 O_HOLDN, O_EPS, O_IDN = 11, 12, 13  # settings: hold-off before the large step; irreducible share; its budget
 O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC, O_HOLD, O_PFS = range(14, 28)
 O_STILL, O_SETTLE, O_BUD = 28, 29, 30
-N_OS = 31
+O_NW = 31  # samples of the present identification in the refit's record
+O_QUIET = 32  # samples the noise stays at its lowest level after a refit
+N_OS = 33
+# the refit: least squares over an identification's record needs at least this many samples per unknown,
+# and its conjugate gradients stop at this relative residual (or after so many iterations)
+REFIT_MIN_RATIO, REFIT_TOL, REFIT_MAX_ITER = 1.5, 1e-10, 400
+JUMP_RIDGE = 3e-2  # the weights' step: ridge relative to the mean diagonal of its normal equations
 SHARE_MIN = 0.2  # the least share of the modelling error the modelling step takes as the noise's
 PROJ_TRIGGER = 0.3  # |E[f ŝv]| / E[ŝv²] above this: the model is wrong along its own direction (> -10 dB)
 # the same per actuator, |E[f ŝv_m]| / E[ŝv_m²]: higher, since one column's projection is the noisier, and a
@@ -254,7 +266,10 @@ def _shapes(ib):
     )
     # two displays: CPython builds one this long as a list, which numba cannot type as a tuple
     tail = ((lh, N_HL), (lh,), (mo, Ls if on else 0), (lc, R if lc else 0, ib[I_OTH] if lc else 0))
-    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0))
+    cap = ib[I_OWIN] if lc else 0  # the refit ("cleaned" only)
+    nv = M * Ls + R if cap else 0
+    refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), (nv + 5 if cap else 0, nv))
+    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit
 
 
 @_jit
@@ -304,6 +319,8 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_EO),
         _sec(ib, fb, S_OS),
         _sec(ib, fb, S_AH).reshape(sh[S_AH]),
+        _sec(ib, fb, S_OW).reshape(sh[S_OW]),
+        _sec(ib, fb, S_OG).reshape(sh[S_OG]),
     )
 
 
@@ -919,6 +936,12 @@ def _online_model(cfg, ib, st, e, t):
         g2t = target / unit if unit > 0.0 else 1.0
         g2t = min(max(g2t, g2min), 1.0)
         osp[O_G2] += osp[O_GC] * (g2t - osp[O_G2])
+        if osp[O_QUIET] > 0.0:  # after a refit (see below)
+            if rho > dead:
+                osp[O_QUIET] = 0.0
+            else:
+                osp[O_QUIET] -= 1.0
+                osp[O_G2] = g2min
         # the modelling step and the controller's own step follow the modelling error's excess alone: a large
         # step only while the model is measurably wrong, and the controller slowed while it is (its gradient
         # goes through that model)
@@ -951,10 +974,32 @@ def _online_model(cfg, ib, st, e, t):
         stop = rhof > dead and osp[O_SETTLE] <= 0.0
         osp[O_CSC] += osp[O_GC] * ((0.0 if stop else 1.0) - osp[O_CSC])
         still = osp[O_CSC] < 0.05 and osp[O_HOLD] > osp[O_HOLDN]
+        cap = ib[I_OWIN]
+        if cap > 0 and still:
+            _keep_for_refit(st, e, t, M, L, R, Ls, cap, osp[O_STILL] == 0.0)
         if osp[O_STILL] != 0.0 and not still:
             # an identification ended: the model is held while the controller converges on it again (its
             # changing tones, not yet followed by the cancelling filter, would be learnt at the lines)
             osp[O_SETTLE] = osp[O_IDN]
+            if cap > 0:
+                if osp[O_NW] >= REFIT_MIN_RATIO * (M * Ls + R):
+                    jump = ib[I_OJUMP] != 0 and ib[I_FF] != FF_NONE and ib[I_FILT] != 0 and ib[I_NISO] == 0
+                    for m in range(M):
+                        if st.ah[m, A_ISO] != 0.0:
+                            jump = False  # the weights of an isolated actuator stay zero
+                    if _refit(st.ow, st.og, sp, hl, M, L, R, Ls, int(osp[O_NW]), st.w, jump):
+                        # the refit model is the best this record gives, and it is held while the controller
+                        # converges (O_SETTLE): the noise, useless meanwhile, drops to its lowest level for
+                        # that time unless an excess returns; the levels and floors fall meanwhile to what the
+                        # new model leaves, and the schedule then sets the noise from those
+                        osp[O_G2] = osp[O_G2MIN]
+                        osp[O_QUIET] = osp[O_IDN]
+                        if jump:  # the tones the cancelling filter followed are gone: it starts again from none
+                            for l in range(L):
+                                for q in range(R):
+                                    for j in range(th):
+                                        hw[l, q, j] = 0.0
+                osp[O_NW] = 0.0
         osp[O_STILL] = 1.0 if still else 0.0
         x = max(rhof - dead, 0.0) / (rhof + 1.0) if still else 0.0
         # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
@@ -969,6 +1014,239 @@ def _online_model(cfg, ib, st, e, t):
             osp[O_SETTLE] -= 1.0
             osp[O_MUS] = 0.0
     return True
+
+
+@_inline
+def _keep_for_refit(st, e, t, M, L, R, Ls, cap, first):
+    """Keep this sample of an identification for the refit: the noise (each actuator's column, with the
+    ``Ls - 1`` samples before the identification above its first row), the error, the references."""
+    ow, vh, rbuf, osp = st.ow, st.vh, st.rbuf, st.os
+    if first:
+        osp[O_NW] = 0.0
+        for m in range(M):
+            for i in range(Ls):
+                ow[Ls - 1 - i, m] = vh[m, i]
+    k = int(osp[O_NW])
+    if k >= cap:
+        return
+    row = Ls - 1 + k
+    for m in range(M):
+        ow[row, m] = vh[m, 0]
+    for l in range(L):
+        ow[row, M + l] = e[t, l]
+    for q in range(R):
+        ow[row, M + L + q] = rbuf[q, 0]
+    osp[O_NW] = k + 1.0
+
+
+@_jit
+def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
+    """The least-squares path model of one identification's record, written into ``sp`` (L, M, Ls).
+
+    Per sensor l, over the K recorded samples s: e_l(s) = sum_m sum_i h_lm(i) v_m(s - i) + sum_q c_lq r_q(s)
+    + interference.  The reference terms take up the tones at the referenced lines (the controller stood
+    still, so they are steady), jointly with the path: no cancelling filter, so no notch in what the noise
+    tells about the path at the lines; and no step size, so no model-length-over-step convergence time: the
+    model's error is what the interference leaves in K samples (variance ~ M Ls / K over the noise's
+    signal-to-interference ratio).  The normal equations (n = M Ls + R unknowns, shared by every sensor) are
+    built exactly from the record, the noise-noise blocks by the recursion along their diagonals
+    G(i, j) = G(i - 1, j - 1) + v(-i) v'(-j) - v(K - i) v'(K - j), and solved by conjugate gradients with a
+    Jacobi preconditioner, warm-started from the present model.  A sensor isolated by health monitoring, or
+    a solution that is not finite, keeps its model.
+
+    With ``jump``, the feedforward weights are then solved on the same record (:func:`_jump`).  Returns
+    whether any sensor's model was refit.
+    """
+    n = M * Ls + R
+    G = og
+    b0 = Ls - 1  # row of window sample 0
+    # noise-noise blocks: first row and first column by sums, the rest along the diagonals
+    for m in range(M):
+        for m2 in range(M):
+            for j in range(Ls):
+                acc = 0.0
+                for s in range(K):
+                    acc += ow[b0 + s, m] * ow[b0 + s - j, m2]
+                G[m * Ls, m2 * Ls + j] = acc
+            for i in range(1, Ls):
+                acc = 0.0
+                for s in range(K):
+                    acc += ow[b0 + s - i, m] * ow[b0 + s, m2]
+                G[m * Ls + i, m2 * Ls] = acc
+            for i in range(1, Ls):
+                for j in range(1, Ls):
+                    G[m * Ls + i, m2 * Ls + j] = (
+                        G[m * Ls + i - 1, m2 * Ls + j - 1]
+                        + ow[b0 - i, m] * ow[b0 - j, m2]
+                        - ow[b0 + K - i, m] * ow[b0 + K - j, m2]
+                    )
+    # noise-reference and reference-reference blocks
+    for q in range(R):
+        for m in range(M):
+            for i in range(Ls):
+                acc = 0.0
+                for s in range(K):
+                    acc += ow[b0 + s - i, m] * ow[b0 + s, M + L + q]
+                G[m * Ls + i, M * Ls + q] = acc
+                G[M * Ls + q, m * Ls + i] = acc
+        for q2 in range(R):
+            acc = 0.0
+            for s in range(K):
+                acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + L + q2]
+            G[M * Ls + q, M * Ls + q2] = acc
+    x, r, p, z, tones = og[n], og[n + 1], og[n + 2], og[n + 3], og[n + 4]
+    solved = 0
+    for l in range(L):
+        if hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0:
+            continue
+        # right-hand side (into z), the warm start (the present model; the tones' terms from zero)
+        bb = 0.0
+        for m in range(M):
+            for i in range(Ls):
+                acc = 0.0
+                for s in range(K):
+                    acc += ow[b0 + s - i, m] * ow[b0 + s, M + l]
+                z[m * Ls + i] = acc
+                x[m * Ls + i] = sp[l, m, i]
+        for q in range(R):
+            acc = 0.0
+            for s in range(K):
+                acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + l]
+            z[M * Ls + q] = acc
+            x[M * Ls + q] = 0.0
+        for a in range(n):
+            bb += z[a] * z[a]
+        for a in range(n):  # r = b - G x
+            acc = 0.0
+            for c in range(n):
+                acc += G[a, c] * x[c]
+            r[a] = z[a] - acc
+        rz = 0.0
+        for a in range(n):
+            z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
+            p[a] = z[a]
+            rz += r[a] * z[a]
+        for _ in range(REFIT_MAX_ITER):
+            rr = 0.0
+            for a in range(n):
+                rr += r[a] * r[a]
+            if not rr > REFIT_TOL * REFIT_TOL * bb:  # converged (or not finite: checked below)
+                break
+            pq = 0.0
+            for a in range(n):  # q = G p, kept in z until the step is known
+                acc = 0.0
+                for c in range(n):
+                    acc += G[a, c] * p[c]
+                z[a] = acc
+                pq += p[a] * acc
+            if not pq > 0.0:
+                break
+            alpha = rz / pq
+            for a in range(n):
+                x[a] += alpha * p[a]
+                r[a] -= alpha * z[a]
+            rz_new = 0.0
+            for a in range(n):
+                z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
+                rz_new += r[a] * z[a]
+            beta = rz_new / rz
+            rz = rz_new
+            for a in range(n):
+                p[a] = z[a] + beta * p[a]
+        ok = True
+        for a in range(M * Ls):
+            if not np.isfinite(x[a]):
+                ok = False
+        if ok:
+            solved += 1
+            for m in range(M):
+                for i in range(Ls):
+                    sp[l, m, i] = x[m * Ls + i]
+            if L * R <= n:
+                for q in range(R):
+                    tones[l * R + q] = x[M * Ls + q]
+    if jump and solved == L and L * R <= n and M * R + 2 <= n and L * M * R <= n:
+        _jump(ow, og, sp, M, L, R, Ls, K, w)
+    return solved > 0
+
+
+@_jit
+def _jump(ow, og, sp, M, L, R, Ls, K, w):
+    """The feedforward weights' least-squares step on an identification's record, through the refit model.
+
+    While the controller stood still the error held the tones sum_q c_lq r_q(s) (the refit's reference
+    terms, ``og[n + 4]``: the disturbance and the still controller's output through the path).  A change dw
+    of the weights' newest taps adds sum_mq dw_mq x_lmq(s) at sensor l, x_lmq = ŝ_lm * r_q the filtered
+    reference through the refit model.  The dw that minimises the recorded tones plus that change over the
+    record (ridge ``JUMP_RIDGE`` times the mean diagonal, which keeps the path's weak directions at
+    the lines from taking large weights) is added to the weights: one Gauss-Newton step, the controller
+    then adapts from there.  Skipped when its normal equations are not positive definite or it is not finite.
+    """
+    n = M * Ls + R
+    G = og
+    nw = M * R
+    tones = og[n + 4]
+    xs = og[nw + 1]  # x_lmq(s) of one sample, (L, M, R) flat
+    for a in range(nw + 1):
+        for c in range(nw):
+            G[a, c] = 0.0
+    b0 = Ls - 1
+    for s in range(Ls - 1, K):  # the filtered reference needs Ls samples of reference history
+        for l in range(L):
+            for m in range(M):
+                for q in range(R):
+                    acc = 0.0
+                    for i in range(Ls):
+                        acc += sp[l, m, i] * ow[b0 + s - i, M + L + q]
+                    xs[(l * M + m) * R + q] = acc
+        for l in range(L):
+            tl = 0.0
+            for q in range(R):
+                tl += tones[l * R + q] * ow[b0 + s, M + L + q]
+            for a in range(nw):
+                xa = xs[l * nw + a]
+                G[nw, a] += xa * tl
+                for c in range(a + 1):
+                    G[a, c] += xa * xs[l * nw + c]
+    tr = 0.0
+    for a in range(nw):
+        tr += G[a, a]
+    if not tr > 0.0:
+        return
+    ridge = JUMP_RIDGE * tr / nw
+    # Cholesky of the lower triangle in place (A = C C'), then C C' dw = -g
+    for a in range(nw):
+        G[a, a] += ridge
+    for j in range(nw):
+        d = G[j, j]
+        for k in range(j):
+            d -= G[j, k] * G[j, k]
+        if not d > 0.0:
+            return
+        d = np.sqrt(d)
+        G[j, j] = d
+        for i in range(j + 1, nw):
+            acc = G[i, j]
+            for k in range(j):
+                acc -= G[i, k] * G[j, k]
+            G[i, j] = acc / d
+    dw = og[nw + 1]  # reuses the per-sample row
+    for i in range(nw):
+        acc = -G[nw, i]
+        for k in range(i):
+            acc -= G[i, k] * dw[k]
+        dw[i] = acc / G[i, i]
+    for i in range(nw - 1, -1, -1):
+        acc = dw[i]
+        for k in range(i + 1, nw):
+            acc -= G[k, i] * dw[k]
+        dw[i] = acc / G[i, i]
+    for i in range(nw):
+        if not np.isfinite(dw[i]):
+            return
+    for m in range(M):
+        for q in range(R):
+            w[m, q, 0] += dw[m * R + q]
 
 
 @_inline

@@ -91,6 +91,17 @@ class OnlinePath:
     identify_samples : int
         Budget of one identification (samples at the large step): when it is spent and the errors still sit
         above their floors, that is taken as the changed plant's new normal and the floors restart there.
+    refit : bool
+        ``cleaned`` only: at the end of each identification, solve for the model by least squares over the
+        samples the identification recorded (at most ``identify_samples``; noise, error and references,
+        the referenced tones as unknowns of their own) and take that solution as the model.  It removes the
+        two limits of the normalised step: the cancelling filter's notch at the lines and the convergence
+        time of ``M taps`` coefficients per sensor.  Costs a record of ``identify_samples`` rows and normal
+        equations of ``(M taps + R)^2`` floats (34 MB for 4 x 512 taps), and one solve per identification.
+    refit_weights : bool
+        With ``refit``: then also solve the feedforward weights of a filtered-x controller on the same record
+        (one least-squares step through the refit model towards cancelling the tones the record holds),
+        instead of leaving the controller to converge from where it stood.
     seed : int
         Seed of the noise (counter based: the same seed, the same noise, chunked or not).
     """
@@ -112,6 +123,8 @@ class OnlinePath:
     holdoff_samples: int = 6000
     model_floor_db: float = -13.0
     identify_samples: int = 10000
+    refit: bool = False
+    refit_weights: bool = False
     seed: int = 0
 
     def __post_init__(self):
@@ -134,6 +147,16 @@ class OnlinePath:
         check_float("online.model_floor_db", self.model_floor_db, -100.0, 0.0)
         check_int("online.identify_samples", self.identify_samples, low=1)
         check_int("online.seed", self.seed, low=0)
+        if not isinstance(self.refit, bool):
+            raise ValueError(f"online.refit must be true or false, got {self.refit!r}")
+        if not isinstance(self.refit_weights, bool):
+            raise ValueError(f"online.refit_weights must be true or false, got {self.refit_weights!r}")
+        if self.refit_weights and not self.refit:
+            raise ValueError(f"online.refit_weights must be false without refit = true, got {self.refit_weights!r}")
+        if self.refit and self.scheme == "eriksson":
+            raise ValueError(
+                f"online.refit must be false with online_path 'eriksson' (it refits 'cleaned'), got {self.refit!r}"
+            )
 
     @property
     def on(self) -> bool:

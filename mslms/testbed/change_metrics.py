@@ -20,7 +20,7 @@ from .results import SimResult
 
 RECOVERED_DB = 30.0  # a referenced tone is back when every foot has this much attenuation
 SETTLE_AFTER_S = 2.0  # the "after" attenuation of a change is measured this long after it
-WINDOW_REVS = 2  # tone windows: whole shaft revolutions (the sidebands are one shaft order apart)
+WINDOW_REVS = 4  # tone windows: whole shaft revolutions (the sidebands are one shaft order apart)
 HOP_REVS = 1
 
 

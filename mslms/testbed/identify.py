@@ -104,15 +104,35 @@ def probe_record(loop: ClosedLoop, n_ticks: int, probe_rms_v: float, seed: int) 
     return rec.computed[:-1], rec.error[1:]
 
 
-def reference_path(loop: ClosedLoop, probe_rms_v: float, seed: int, taps: int = 4096, segments: int = 15) -> np.ndarray:
+def reference_path(loop: ClosedLoop, amplitude_v: float, taps: int = 4096) -> np.ndarray:
     """The control path through ``loop`` as long as ``taps`` (L, M, taps), for measuring a shorter model
-    against: a probe of ``segments`` half-overlapping segments read by the multi-input H1
-    (:func:`mslms.metrics.mimo_impulse_response`).  A least-squares FIR of the model's own length would hide
-    the model's truncation (on gearbox_plant_change a 128-tap fit is 8-10 dB off at the mesh lines)."""
-    from ..metrics import mimo_impulse_response
+    against: its impulse response, one actuator at a time, from the plant's current state (restored after
+    each), with the sensor noise off.
 
-    u, e = probe_record(loop, taps * (segments + 1) // 2, probe_rms_v, seed)
-    return mimo_impulse_response(u, e, taps)
+    ``amplitude_v`` is the impulse's height (V, at drive index 0; error read from the next tick on: the
+    convention of :func:`probe_record`).  The plants are linear at these levels (on gearbox_plant_change the
+    responses to 5 V and 50 V agree to -58 dB or better, -78 dB at the mesh lines), so this is the discrete
+    loop's path itself, with no estimation error: a white-noise probe read by the multi-input H1 (what it
+    was before) was only -22 dB good at the deck-mode lines (window bias and finite averaging), and a
+    least-squares FIR of the model's own length would hide the model's truncation.
+    """
+    plant = loop.plant
+    state = plant.get_state()
+    noise = loop.noise_rms
+    loop.noise_rms = 0.0
+    out = np.zeros((plant.n_err, plant.n_act, taps))
+    try:
+        for m in range(plant.n_act):
+            probe = np.zeros((taps + 1, plant.n_act))
+            probe[0, m] = amplitude_v
+            loop.reset()
+            rec = loop.run(taps + 1, probe=probe)
+            plant.set_state(state)
+            out[:, m, :] = rec.error[1:].T / amplitude_v
+    finally:
+        loop.noise_rms = noise
+        loop.reset()
+    return out
 
 
 def identify_control_path(

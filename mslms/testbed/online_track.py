@@ -5,7 +5,7 @@ so far and the controller's online state (noise level, the model's estimate of t
 the modelling and control errors against their floors); every ``refresh_s`` it asks the controller to
 redesign its model-based parts (MPSMC's gains, the sliding-mode direction) from the online model.  After
 the run each snapshot is compared with the true path of the plant as it was then: a 4096-tap response
-measured offline (white-noise probe, :func:`~mslms.testbed.identify.reference_path`) on the scene's plant,
+measured offline (its impulse response, :func:`~mslms.testbed.identify.reference_path`) on the scene's plant,
 and again on the plant with the changes applied, settled anew, with the actuator faults active then
 (:func:`~mslms.testbed.faults.faulted_paths`).
 """

@@ -184,6 +184,8 @@ class ControllerSection:
     online_holdoff_samples: int = 6000
     online_identify_samples: int = 10000
     online_model_floor_db: float = -13.0
+    online_refit: bool = False
+    online_refit_weights: bool = False
     online_refresh_s: float = 0.25
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0

@@ -377,14 +377,13 @@ class Testbed:
         return plant
 
     def true_paths(self, changes: list) -> list:
-        """(first tick, what, FIR) of the run's true control path, measured offline (:func:`reference_path`,
-        4096 taps: not the model's length) on the scene's plant, then on the plant after each change (the
-        online model is measured against these)."""
-        idn = self.scene.identification
-        seed = self.scene.sim.seed + 1  # a probe of its own: not the noise the controller's model was fitted to
+        """(first tick, what, FIR) of the run's true control path, measured offline (:func:`reference_path`:
+        the 4096-tap impulse response, not the model's length) on the scene's plant, then on the plant after
+        each change (the online model is measured against these)."""
+        amp = self.scene.identification.probe_rms_v
 
         def path(plant):
-            return reference_path(self.loop(plant), idn.probe_rms_v, seed)
+            return reference_path(self.loop(plant), amp)
 
         out = [(0, "the scene's plant", path(self.plant()))]
         for k in sorted({k for k, _ in changes}):
