@@ -2,7 +2,7 @@
 
 The online model is an NLMS filter driven by white auxiliary noise; in the mean it converges to the Wiener
 solution for the spectrum of the noise it learns from.  This script measures the scene's true control path
-as a 4096-tap response (:meth:`mslms.testbed.testbed.Testbed.true_paths`, the same truth the runs are
+as its 4096-tap impulse response (:meth:`mslms.testbed.testbed.Testbed.true_paths`, the same truth the runs are
 measured against) on the scene's plant and on the plant with every ``[changes]`` entry applied, and prints
 the matrix error 10 log10 ||S - Ŝ||² / ||S||² at the referenced lines of the Wiener FIR of each length, for
 white noise and for white noise with a notch of ±``--notch-hz`` at each line (the "cleaned" scheme's

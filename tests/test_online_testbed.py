@@ -59,7 +59,7 @@ def test_the_online_model_ends_near_the_changed_plants_path(bench_run):
     end = np.array(o["modelling_error_db"]["matrix"][-1])
     assert np.allclose(start, 0.0, atol=0.5), start  # |S - 2 S| / |S| = 1 with S the halved path
     # the offline model is 0 dB wrong after the change; the online one is re-identified to well below that
-    # (the run measures it against a 4096-tap reference of the changed plant, not a fit of its own length)
+    # (the run measures it against the changed plant's 4096-tap impulse response, not a fit of its own length)
     assert np.all(end < start - 8.0), (start, end)
     long_truth = o["true_paths"][1]
     assert long_truth["identified_on"] == "the plant after soft"

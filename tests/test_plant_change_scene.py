@@ -3,11 +3,9 @@ copied from a run:
 
 * with the path model fixed, the change breaks FxLMS: the run diverges after the change, and says so;
 * with online identification (the scene's default), every referenced line is back to 30 dB at every foot
-  within 2 s of the change and stays there, nothing diverges, and the auxiliary noise, scheduled down, costs
-  at most 3 dB at any foot at the end.
-
-The model error at the mesh lines (the issue's third target, below -20 dB) is not asserted: a 128-tap model
-does not get there on this plant (docs/testbed.md gives the measured figures and why).
+  within 2 s of the change and stays there, nothing diverges, the model's error at every referenced line
+  ends below -20 dB (against the changed plant's impulse response), and the auxiliary noise, scheduled
+  down, costs at most 3 dB at any foot at the end.
 """
 
 from __future__ import annotations
@@ -54,3 +52,9 @@ def test_the_noise_is_scheduled_down_to_at_most_3_db_at_the_feet(online):
     end = online["online_path"]["at_end"]
     assert end["noise_v"] < 0.5 * online["online_path"]["noise_v_full"]
     assert max(end["noise_cost_db"].values()) <= 3.0, end["noise_cost_db"]
+
+
+def test_the_model_ends_below_minus_20_db_at_every_referenced_line(online):
+    end = online["online_path"]["at_end"]["modelling_error_db"]
+    assert set(end) == {"1xGM", "1xGM-1xS", "1xGM+1xS"}
+    assert max(end.values()) < -20.0, end

@@ -3,7 +3,7 @@
 Attenuation after a change is taken against the passive level of the plant *as changed* (a control-off run
 of the changed plant, :meth:`Testbed._passive_after <mslms.testbed.testbed.Testbed>`), not against the
 run's own baseline: a heavier deck also changes what the struts pass without control, and that is not the
-controller's doing.  Levels over time are order-tracked tone amplitudes in windows of two shaft
+controller's doing.  Levels over time are order-tracked tone amplitudes in windows of ``WINDOW_REVS`` shaft
 revolutions, every ``HOP_REVS`` revolutions.
 """
 
@@ -20,7 +20,12 @@ from .results import SimResult
 
 RECOVERED_DB = 30.0  # a referenced tone is back when every foot has this much attenuation
 SETTLE_AFTER_S = 2.0  # the "after" attenuation of a change is measured this long after it
-WINDOW_REVS = 4  # tone windows: whole shaft revolutions (the sidebands are one shaft order apart)
+# tone windows: whole shaft revolutions (the sidebands are one shaft order apart).  Four, not two: on
+# gearbox_plant_change the broadband at the feet beside the 382 Hz line (the excitation noise through the
+# deck mode), read by the same estimator at the half orders between the lines, is only 24-40 dB under that
+# line's passive level in two-revolution windows, so a 30 dB threshold there measured the floor's
+# fluctuation; four revolutions take the floor 3 dB further down and halve the estimate's variance
+WINDOW_REVS = 4
 HOP_REVS = 1
 
 
