@@ -158,7 +158,7 @@ def test_converges_below_minus_30_db_with_a_tonal_disturbance_while_controlling(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation (issue 9 open): 'cleaned' refines a model and re-identifies after a detected "
+    reason="known limitation: 'cleaned' refines a model and re-identifies after a detected "
     "change, it does not identify from scratch: without an excess over the floors (taken during its warm-up) "
     "its step stays at mu_min times the noise's share of the modelling error, which it estimates from the "
     "model itself (floored at kernels.SHARE_MIN), so a zero or tiny model learns at a fraction of the NLMS "

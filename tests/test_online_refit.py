@@ -151,6 +151,9 @@ def test_refit_puts_the_model_at_the_interference_floor_where_the_step_alone_is_
     assert at["refit"][t] < -30.0, at["refit"]
     assert at["nlms"][t] > -15.0, at["nlms"]
     assert not runs["refit"][0].diverged
+    st = runs["refit"][0].online_status()
+    assert st["refits"] == 1 and 1.5 * (2 * 16 + 2) <= st["refit_samples"] <= 1500, st
+    assert runs["nlms"][0].online_status()["refits"] == 0
 
 
 def test_the_weight_step_removes_most_of_the_tone_at_once(runs):

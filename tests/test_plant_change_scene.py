@@ -58,3 +58,5 @@ def test_the_model_ends_below_minus_20_db_at_every_referenced_line(online):
     end = online["online_path"]["at_end"]["modelling_error_db"]
     assert set(end) == {"1xGM", "1xGM-1xS", "1xGM+1xS"}
     assert max(end.values()) < -20.0, end
+    (refit,) = online["online_path"]["refits"]  # one identification, after the change, solved on its record
+    assert 2.5 < refit["by_s"] < 4.5 and refit["samples"] > 2 * (4 * 512 + 6), refit

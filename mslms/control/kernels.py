@@ -158,7 +158,8 @@ O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC
 O_STILL, O_SETTLE, O_BUD = 28, 29, 30
 O_NW = 31  # samples of the present identification in the refit's record
 O_QUIET = 32  # samples the noise stays at its lowest level after a refit
-N_OS = 33
+O_NREFIT, O_REFITK = 33, 34  # refits so far; samples in the last one's record
+N_OS = 35
 # the refit: least squares over an identification's record needs at least this many samples per unknown,
 # and its conjugate gradients stop at this relative residual (or after so many iterations)
 REFIT_MIN_RATIO, REFIT_TOL, REFIT_MAX_ITER = 1.5, 1e-10, 400
@@ -994,6 +995,8 @@ def _online_model(cfg, ib, st, e, t):
                         # new model leaves, and the schedule then sets the noise from those
                         osp[O_G2] = osp[O_G2MIN]
                         osp[O_QUIET] = osp[O_IDN]
+                        osp[O_NREFIT] += 1.0
+                        osp[O_REFITK] = osp[O_NW]
                         if jump:  # the tones the cancelling filter followed are gone: it starts again from none
                             for l in range(L):
                                 for q in range(R):

@@ -147,6 +147,7 @@ def online_report(r: SimResult) -> dict | None:
             "noise_cost_db": cost,
         },
         "refreshes": o["refreshes"],
+        "refits": o.get("refits", []),
         "true_paths": o["true_paths"],
         "over_time": {
             "time_s": o["time_s"],

@@ -193,6 +193,8 @@ def tone_table(summary: dict) -> str:
             f"{end['noise_v']:.3g} V (its cost at the sensors unknown: the model's noise estimate is not "
             "below the error)"
         )
+        for rf in op.get("refits", []):
+            lines.append(f"  least-squares refit by {rf['by_s']:.3g} s on {rf['samples']} samples")
     faults = summary.get("faults")
     if faults:
         for f in faults["injected"]:

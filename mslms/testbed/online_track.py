@@ -47,6 +47,7 @@ class OnlineTrack:
         self.status: list[dict] = []
         self.shaft_hz: list[float] = []
         self.refreshes: list[tuple[int, str]] = []
+        self.refits: list[tuple[int, int]] = []  # (tick of the snapshot that saw it, samples in its record)
         self.actuator_events: list[tuple[int, int, str]] = []  # (tick, actuator, "isolate" | "restore")
         self.gains: list[list[float]] = []
 
@@ -64,7 +65,11 @@ class OnlineTrack:
             )
         self.ticks.append(tick)
         self.models.append(self.ctrl.online_model().fir)
-        self.status.append(self.ctrl.online_status())
+        status = self.ctrl.online_status()
+        done = self.status[-1]["refits"] if self.status else 0
+        if status["refits"] > done:
+            self.refits.append((tick, status["refit_samples"]))
+        self.status.append(status)
         self.shaft_hz.append(float(shaft_hz))
 
     def finish(self, true_paths: list[tuple[int, str, np.ndarray]], orders, labels, error_names, actuator_names):
@@ -120,6 +125,8 @@ class OnlineTrack:
                 for t, m, what in self.actuator_events
             ],
             "true_paths": [{"from_s": round(t / fs, 6), "identified_on": what} for t, what, _ in true_paths],
+            # least-squares refits (online_refit), by the snapshot that first saw each (within 50 ms of it)
+            "refits": [{"by_s": round(t / fs, 6), "samples": k} for t, k in self.refits],
             "refreshes": {
                 "accepted": len(accepted),
                 "rejected": len(rejected),
