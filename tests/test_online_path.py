@@ -606,6 +606,10 @@ def test_modelling_error_db_closed_forms():
     assert np.allclose(half, 20 * math.log10(0.5), atol=1e-9)  # |S - S/2|² / |S|² = 1/4 at every frequency
     assert modelling_error_db(0.5 * true, true, 50.0, FS).shape == (1, L, M)
     assert np.allclose(modelling_error_db(np.zeros_like(true), true, f, FS), 0.0, atol=1e-9)
+    dead = true.copy()
+    dead[:, 1] = 0.0  # actuator 1's paths gone: their relative error is undefined, the others' unchanged
+    got = modelling_error_db(0.5 * true, dead, f, FS)
+    assert np.all(np.isnan(got[:, :, 1])) and np.allclose(got[:, :, 0], 20 * math.log10(0.5), atol=1e-9)
 
 
 def test_modelling_error_db_against_an_fft_with_zero_padding():

@@ -223,10 +223,14 @@ def modelling_error_db(model_fir: np.ndarray, true_fir: np.ndarray, freqs_hz, fs
     Returns
     -------
     ndarray, shape (n_freq, L, M)
+        NaN for a path whose true response is exactly zero there (a dead stack's column): a relative error
+        of a path the plant does not have is not defined.
     """
     sa, sb = _responses(model_fir, true_fir, freqs_hz, fs_hz)
-    with np.errstate(divide="ignore"):
-        return 10.0 * np.log10(np.abs(sb - sa) ** 2 / np.maximum(np.abs(sb) ** 2, 1e-300) + 1e-30)
+    den = np.abs(sb) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = 10.0 * np.log10(np.abs(sb - sa) ** 2 / np.maximum(den, 1e-300) + 1e-30)
+    return np.where(den > 0.0, out, np.nan)
 
 
 def resized_fir(fir: np.ndarray, taps: int) -> np.ndarray:

@@ -135,13 +135,13 @@ def online_report(r: SimResult) -> dict | None:
     for j, s in enumerate(r.error_names):
         pv = o["final_model_noise_ms"].get(s)
         cost[s] = None if pv is None or not pv < pe[j] else round(10.0 * math.log10(pe[j] / (pe[j] - pv)), 3)
-    vals = np.array(me["values"])  # (n_snap, n_lines, L * M)
+    vals = np.array(me["values"], dtype=float)  # (n_snap, n_lines, L * M); NaN: a path the plant does not have
     return {
         "scheme": o["scheme"],
         "noise_v_full": o["noise_v_full"],
         "at_end": {
             "modelling_error_db": dict(zip(me["lines"], np.round(mat[-1], 2).tolist(), strict=True)),
-            "worst_path_error_db": dict(zip(me["lines"], np.round(np.max(vals[-1], axis=1), 2).tolist(), strict=True)),
+            "worst_path_error_db": dict(zip(me["lines"], [_worst(row) for row in vals[-1]], strict=True)),
             "noise_v": o["noise_v"][-1],
             "noise_at_sensors_rms": o["model_noise_rms"][-1],
             "noise_cost_db": cost,
@@ -162,6 +162,12 @@ def online_report(r: SimResult) -> dict | None:
         "actuator_paths": o["actuator_paths"],
         "actuator_events": o["actuator_events"],
     }
+
+
+def _worst(row: np.ndarray) -> float | None:
+    """The largest finite entry, rounded, or None when no path is defined."""
+    ok = row[np.isfinite(row)]
+    return round(float(ok.max()), 2) if ok.size else None
 
 
 def _per_line(labels, sensors, att) -> dict:

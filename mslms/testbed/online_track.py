@@ -112,7 +112,8 @@ class OnlineTrack:
             "modelling_error_db": {
                 "lines": list(labels),
                 "paths": [f"{e}<-{a}" for e in error_names for a in actuator_names],
-                "values": np.round(errs.reshape(len(self.ticks), len(labels), L * M), 2).tolist(),
+                # None for a path the plant does not have (true response zero: a dead stack's column)
+                "values": [_rounded(e, 2) for e in errs.reshape(len(self.ticks), len(labels), L * M)],
                 "matrix": np.round(np.array(mats).reshape(len(self.ticks), len(labels)), 2).tolist(),
             },
             "actuator_paths": {
