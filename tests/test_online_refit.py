@@ -14,18 +14,15 @@ from __future__ import annotations
 
 import itertools
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_online_path import Block, build, err_db, signals, true_path
 
 from mslms.control import kernels as K
 from mslms.control.online import OnlinePath
 from mslms.testbed.scene import SceneError, load_scene
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_online_path import Block, build, err_db, signals, true_path
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -92,7 +92,9 @@ State = namedtuple(
         "os",  # online identification settings and state (N_OS,)
         "ah",  # actuator health, one row per actuator (M, N_AH), online identification only
         "ow",  # the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
-        "og",  # the refit's normal equations, its conjugate-gradient vectors, the tones (n + 5, n), n = M Ls + R
+        # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then its conjugate-
+        # gradient vectors and the tones (the last 5 rows): (max(n, M R + 2) + 5, max(n, L M R))
+        "og",
     ],
 )
 (
@@ -269,7 +271,8 @@ def _shapes(ib):
     tail = ((lh, N_HL), (lh,), (mo, Ls if on else 0), (lc, R if lc else 0, ib[I_OTH] if lc else 0))
     cap = ib[I_OWIN] if lc else 0  # the refit ("cleaned" only)
     nv = M * Ls + R if cap else 0
-    refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), (nv + 5 if cap else 0, nv))
+    og = (max(nv, M * R + 2) + 5 if cap else 0, max(nv, L * M * R) if cap else 0)
+    refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), og)
     return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit
 
 
@@ -936,13 +939,13 @@ def _online_model(cfg, ib, st, e, t):
         target = osp[O_BETA] * osp[O_FLF] * (1.0 + osp[O_KAPPA] * max(rho - dead, 0.0))
         g2t = target / unit if unit > 0.0 else 1.0
         g2t = min(max(g2t, g2min), 1.0)
-        osp[O_G2] += osp[O_GC] * (g2t - osp[O_G2])
-        if osp[O_QUIET] > 0.0:  # after a refit (see below)
-            if rho > dead:
-                osp[O_QUIET] = 0.0
-            else:
-                osp[O_QUIET] -= 1.0
-                osp[O_G2] = g2min
+        if osp[O_QUIET] > 0.0 and rho > dead:  # held low after a refit (see below) until an excess returns
+            osp[O_QUIET] = 0.0
+        if osp[O_QUIET] > 0.0:
+            osp[O_QUIET] -= 1.0
+            osp[O_G2] = g2min
+        else:
+            osp[O_G2] += osp[O_GC] * (g2t - osp[O_G2])
         # the modelling step and the controller's own step follow the modelling error's excess alone: a large
         # step only while the model is measurably wrong, and the controller slowed while it is (its gradient
         # goes through that model)
@@ -1002,7 +1005,6 @@ def _online_model(cfg, ib, st, e, t):
                                 for q in range(R):
                                     for j in range(th):
                                         hw[l, q, j] = 0.0
-                osp[O_NW] = 0.0
         osp[O_STILL] = 1.0 if still else 0.0
         x = max(rhof - dead, 0.0) / (rhof + 1.0) if still else 0.0
         # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
@@ -1097,7 +1099,8 @@ def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
             for s in range(K):
                 acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + L + q2]
             G[M * Ls + q, M * Ls + q2] = acc
-    x, r, p, z, tones = og[n], og[n + 1], og[n + 2], og[n + 3], og[n + 4]
+    base = og.shape[0] - 5  # the vectors' rows, after the normal equations'
+    x, r, p, z, tones = og[base], og[base + 1], og[base + 2], og[base + 3], og[base + 4]
     solved = 0
     for l in range(L):
         if hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0:
@@ -1165,10 +1168,9 @@ def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
             for m in range(M):
                 for i in range(Ls):
                     sp[l, m, i] = x[m * Ls + i]
-            if L * R <= n:
-                for q in range(R):
-                    tones[l * R + q] = x[M * Ls + q]
-    if jump and solved == L and L * R <= n and M * R + 2 <= n and L * M * R <= n:
+            for q in range(R):
+                tones[l * R + q] = x[M * Ls + q]
+    if jump and solved == L:
         _jump(ow, og, sp, M, L, R, Ls, K, w)
     return solved > 0
 
@@ -1178,17 +1180,16 @@ def _jump(ow, og, sp, M, L, R, Ls, K, w):
     """The feedforward weights' least-squares step on an identification's record, through the refit model.
 
     While the controller stood still the error held the tones sum_q c_lq r_q(s) (the refit's reference
-    terms, ``og[n + 4]``: the disturbance and the still controller's output through the path).  A change dw
+    terms, the last row of ``og``: the disturbance and the still controller's output through the path).  A change dw
     of the weights' newest taps adds sum_mq dw_mq x_lmq(s) at sensor l, x_lmq = ŝ_lm * r_q the filtered
     reference through the refit model.  The dw that minimises the recorded tones plus that change over the
     record (ridge ``JUMP_RIDGE`` times the mean diagonal, which keeps the path's weak directions at
     the lines from taking large weights) is added to the weights: one Gauss-Newton step, the controller
     then adapts from there.  Skipped when its normal equations are not positive definite or it is not finite.
     """
-    n = M * Ls + R
     G = og
     nw = M * R
-    tones = og[n + 4]
+    tones = og[og.shape[0] - 1]
     xs = og[nw + 1]  # x_lmq(s) of one sample, (L, M, R) flat
     for a in range(nw + 1):
         for c in range(nw):
