@@ -124,8 +124,10 @@ def _cmd_compare(args) -> int:
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be an integer >= 1")
     base = Testbed(_scene(args))
-    results = base.compare(names, progress=not args.no_progress)
+    results = base.compare(names, progress=not args.no_progress, workers=args.workers)
     summaries = {name: summarize(r) for name, r in results.items()}
     out = Path(args.out)
     write_json(out / "compare.json", {"scene": base.scene.name, "controllers": summaries})
@@ -379,6 +381,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--controllers",
         default="off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms",
         help="comma-separated controller names (default: off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms)",
+    )
+    pc.add_argument(
+        "--workers",
+        type=int,
+        help="controllers run side by side (default: one per CPU; 1 runs them one after the other; the same bits)",
     )
     _common(pc, "results/compare")
     pc.set_defaults(func=_cmd_compare)

@@ -18,6 +18,12 @@ from numba import njit
 # No reference counting inside the kernels: they never allocate, and NRT's atomic incref/decref on every
 # array handed to an inlined per-sample function would cost more than the arithmetic (measured 4-40x).
 _jit = njit(cache=True, _nrt=False, nogil=True)  # nogil: the viewer draws while the sim thread runs
+# Small helpers are inlined in numba's IR; the per-sample bodies (_output, _adapt and what they call) are
+# compiled once as functions of their own, which every entry point calls (LLVM still inlines across them
+# where it pays): inlined at the IR level, each caller typed and compiled its own copy, _adapt_live twice
+# inside _adapt, and a fresh clone spent 4-5 minutes per entry point compiling (measured 538 s for the block
+# and streaming forms; 93 s now).  Call them with int64 scalars, never a literal (``np.int64(0)``, not
+# ``0``): a literal argument compiles a specialisation of its own (tests/test_compile_once.py).
 _inline = njit(cache=True, _nrt=False, nogil=True, inline="always")
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -470,7 +476,7 @@ def predict_horizon(kind, pc, px, d, mu, delta):
     _predict(kind, pc, px, d, mu, delta)
 
 
-@_inline
+@_jit
 def _lines_feedback(st, L, M, n):
     """Output-disturbance MPSMC, feedback part (``predictor = "lines"``), into ``yfb`` (M,).
 
@@ -506,7 +512,7 @@ def _lines_feedback(st, L, M, n):
             xo[l, 2 * k + 1] = s * a + c * b
 
 
-@_inline
+@_jit
 def _lines_model_step(st, L, M, n, nae):
     """Parallel model X <- A X + B U with the feedback input really applied (U after anti-windup).
 
@@ -526,7 +532,7 @@ def _lines_model_step(st, L, M, n, nae):
         X[c] = yh[c]
 
 
-@_inline
+@_jit
 def _output(cfg, ib, st, r, t, y_out):
     """Drive for reference row ``r[t]`` (R,) into row ``y_out[t]`` (M,)."""
     M, R, T, L, Ls, H, ff, filt, fbl, n, _, has_lim = cfg
@@ -669,7 +675,7 @@ def _output(cfg, ib, st, r, t, y_out):
         y_out[t, m] = y[m]
 
 
-@_inline
+@_jit
 def _adapt(cfg, ib, st, e, t):
     """Adapt with error row ``e[t]`` (L,); counts the sample even when diverged (global index).
 
@@ -679,7 +685,7 @@ def _adapt(cfg, ib, st, e, t):
         if ib[I_HLTH] != 0:
             if _screen(ib, st, e, t):
                 ec = st.ec
-                _adapt_live(cfg, ib, st, ec.reshape((1, ec.shape[0])), 0)
+                _adapt_live(cfg, ib, st, ec.reshape((1, ec.shape[0])), np.int64(0))
         else:
             _adapt_live(cfg, ib, st, e, t)
     ib[I_K] += 1
@@ -706,7 +712,7 @@ def _typical_ratio(hl, skip):
     return (tot - lo - hi) / (n - 2) if n > 2 else 0.5 * (lo + hi)
 
 
-@_inline
+@_jit
 def _screen(ib, st, e, t):
     """Sensor health: isolate a sensor whose reading is non-finite, stuck (exactly the same ``P_STUCKN``
     times running) or implausible (its fast mean square, or one squared reading, over its control-off level
@@ -768,7 +774,7 @@ def _screen(ib, st, e, t):
     return True
 
 
-@_inline
+@_jit
 def _adapt_live(cfg, ib, st, e, t):
     L = cfg[3]
     par = st.par
@@ -799,12 +805,12 @@ def _adapt_live(cfg, ib, st, e, t):
     ):  # the controller adapts on the error less the model's estimate of the noise in it
         if _online_model(cfg, ib, st, e, t):
             eo = st.eo
-            _adapt_control(cfg, ib, st, eo.reshape((1, eo.shape[0])), 0)
+            _adapt_control(cfg, ib, st, eo.reshape((1, eo.shape[0])), np.int64(0))
     else:
         _adapt_control(cfg, ib, st, e, t)
 
 
-@_inline
+@_jit
 def _online_model(cfg, ib, st, e, t):
     """Online identification of the path model ``sp`` (L, M, Ls) from the auxiliary noise history ``vh``.
 
@@ -1253,7 +1259,7 @@ def _jump(ow, og, sp, M, L, R, Ls, K, w):
             w[m, q, 0] += dw[m * R + q]
 
 
-@_inline
+@_jit
 def _adapt_control(cfg, ib, st, e, t):
     """The controller's own adaptation (feedforward weights, sliding surface, MPSMC error state) on row ``e[t]``."""
     M, R, T, L, _, _, ff, filt, fbl, _, nae, _ = cfg
@@ -1333,21 +1339,21 @@ def _adapt_control(cfg, ib, st, e, t):
 @_jit
 def output(ib, fb, r, y_out):
     """Streaming: take reference sample ``r`` (R,) and write the drive (M,) into ``y_out``."""
-    _output(_cfg(ib), ib, _unpack(ib, fb), r.reshape((1, r.shape[0])), 0, y_out.reshape((1, y_out.shape[0])))
+    _output(_cfg(ib), ib, _unpack(ib, fb), r.reshape((1, r.shape[0])), np.int64(0), y_out.reshape((1, y_out.shape[0])))
 
 
 @_jit
 def adapt(ib, fb, e):
     """Streaming: adapt with the error ``e`` (L,) measured after the last drive."""
-    _adapt(_cfg(ib), ib, _unpack(ib, fb), e.reshape((1, e.shape[0])), 0)
+    _adapt(_cfg(ib), ib, _unpack(ib, fb), e.reshape((1, e.shape[0])), np.int64(0))
 
 
 @_jit
 def update(ib, fb, e, r, y_out):
     """Fused closed-loop tick: adapt with the error of the last drive, then give the next drive."""
     cfg, st = _cfg(ib), _unpack(ib, fb)
-    _adapt(cfg, ib, st, e.reshape((1, e.shape[0])), 0)
-    _output(cfg, ib, st, r.reshape((1, r.shape[0])), 0, y_out.reshape((1, y_out.shape[0])))
+    _adapt(cfg, ib, st, e.reshape((1, e.shape[0])), np.int64(0))
+    _output(cfg, ib, st, r.reshape((1, r.shape[0])), np.int64(0), y_out.reshape((1, y_out.shape[0])))
 
 
 @_inline

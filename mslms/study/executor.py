@@ -39,33 +39,18 @@ from .sweep import SceneSource, point_scene
 _IDENT_CACHE_SIZE = 8
 _IDENTS: OrderedDict[str, object] = OrderedDict()
 
-#: the warm-up scene: the shipped bench, a few samples long, a tiny identification
-_WARM_UP = [
-    ("sim.settle_s", 0.001),
-    ("sim.off_s", 0.08),  # two shaft revolutions of the bench: the shortest windows a run measures
-    ("sim.on_s", 0.08),
-    ("identification.duration_s", 0.02),
-    ("identification.fir_taps", 4),
-]
-
 
 def warm_up() -> float:
-    """Import MuJoCo and the testbed and run a tiny closed loop with every registered controller (the kernels
-    and the loop compiled, or loaded from numba's cache, in every variant a point may take); seconds taken.
-    A controller whose warm-up fails only costs the first point that uses it that time."""
+    """Import MuJoCo and the testbed and compile (or load from numba's cache) every kernel, with a tiny closed
+    loop of every registered controller (:func:`mslms.testbed.warm.compile_kernels`); seconds taken.  A
+    failure here only costs the first point that meets it the same failure, reported there."""
     t0 = time.perf_counter()
     try:
-        from ..control import CONTROLLERS
-        from ..testbed.scene import load_scene
-        from ..testbed.testbed import Testbed
+        from ..testbed.warm import compile_kernels
 
-        scene = load_scene("bench_strut", _WARM_UP)
+        compile_kernels()
     except Exception as exc:  # the points report any real problem themselves
         logging.getLogger("mslms.study").warning("worker warm-up failed: %s", exc)
-        return time.perf_counter() - t0
-    for name in CONTROLLERS:
-        with contextlib.suppress(Exception), contextlib.redirect_stderr(io.StringIO()):
-            Testbed(scene.with_controller(name)).run(progress=False)  # e.g. a tuning unfit for this tiny scene
     return time.perf_counter() - t0
 
 
@@ -212,6 +197,7 @@ def dask_client(
         n = (os.cpu_count() or 1) if workers is None else workers
         if n < 1:
             raise ValueError(f"--workers {workers}: must be an integer >= 1")
+        warm_up()  # compiled here once, so the workers load numba's cache instead of writing it side by side
         # a point that kills its worker fails once (it is not retried on the next worker); the worker processes
         # are started with SIGINT ignored, so Ctrl-C reaches this process only, which stops them in order
         with dask.config.set({"distributed.scheduler.allowed-failures": 0}), _sigint_ignored():

@@ -483,13 +483,45 @@ class Testbed:
                 file=sys.stderr,
             )
 
-    def compare(self, names: list[str], progress: bool = False) -> dict[str, SimResult]:
+    def compare(self, names: list[str], progress: bool = False, workers: int | None = None) -> dict[str, SimResult]:
         """One run per controller (``off`` included if named) on one path identified first (on the nominal
-        plant) when any of them needs it; every name is checked before anything runs."""
+        plant) when any of them needs it; every name is checked before anything runs.
+
+        The runs go side by side on ``workers`` threads (default: one per core, at most one per controller; 1:
+        one after the other): the closed loop is compiled code that releases the GIL, and each run has its
+        own plant, loop and controller, so every run gives the bits it gives alone.
+        """
         testbeds = {name: self.with_controller(name) for name in names}
         if any(n != "off" for n in names):
             self.identification  # noqa: B018  (one path model for all)
-        return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
+        n = min(len(names), os.cpu_count() or 1) if workers is None else workers
+        if n < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        if n == 1 or len(names) == 1:
+            return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
+        from concurrent.futures import ThreadPoolExecutor, as_completed
+
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(names), unit="run", desc=f"{self.scene.name}: compare", leave=False)
+        with ThreadPoolExecutor(max_workers=n, thread_name_prefix="mslms-compare") as pool:
+            futures = {pool.submit(tb.run): name for name, tb in testbeds.items()}
+            try:
+                for f in as_completed(futures):
+                    f.result()  # the first failure stops the comparison (the other runs are abandoned)
+                    if bar is not None:
+                        bar.update(1)
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+            finally:
+                if bar is not None:
+                    bar.close()
+        done = {name: f.result() for f, name in futures.items()}
+        return {name: done[name] for name in names}
 
 
 def _channel_report(reports: list[dict], names, key: str, n_off: int) -> list[dict]:

@@ -1,0 +1,72 @@
+"""Compile every compiled kernel of the package once, in the one signature each is called with.
+
+numba compiles a function the first time it is called and keeps the machine code in its cache (``cache=True``:
+``__pycache__`` beside the source, or ``NUMBA_CACHE_DIR``), keyed on the source file.  A fresh clone therefore
+compiles everything once.  :func:`compile_kernels` does that in one process, up front: before the workers of a
+parallel test session or of a Dask study start, so that they load the cache instead of compiling the same
+functions side by side (and writing the same cache entries at once, which numba does not guard against).
+
+Every kernel takes C-contiguous float64 / int64 arrays and int64 scalars, and the controller modes are
+run-time values in the controller's integer buffer, so one closed loop and one signal-level block compile
+every kernel in every mode; ``tests/test_compile_once.py`` checks that nothing compiles a second signature.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+
+import numpy as np
+
+#: the warm-up scene: the shipped bench, a few samples long, a tiny identification
+WARM_UP_SCENE = [
+    ("sim.settle_s", 0.001),
+    ("sim.off_s", 0.08),  # two shaft revolutions of the bench: the shortest windows a run measures
+    ("sim.on_s", 0.08),
+    ("identification.duration_s", 0.02),
+    ("identification.fir_taps", 4),
+]
+
+
+def compile_signal_kernels() -> None:
+    """The signal-level kernels (block and streaming forms, the path simulator, the noise generator and the
+    predictor): a few samples of a filtered-x controller, which compiles the specialised loops too."""
+    from ..control import ControlPath, kernels, make_controller, run_signal
+
+    path = ControlPath.from_tf([0.0, 0.5], [1.0, -0.2])
+    ctrl = make_controller("fxlms", n_refs=1, n_act=1, n_err=1, taps=2, mu=0.01, path=path)
+    t = np.arange(16) / 16.0
+    run_signal(ctrl, np.sin(2 * np.pi * t), np.cos(2 * np.pi * t), path=path)
+    ctrl.reset()
+    ctrl.output(np.zeros(1))
+    ctrl.adapt(np.zeros(1))
+    ctrl.warm_up()  # the fused tick
+    kernels.auxiliary_noise(1, 0, 0)
+
+
+def compile_loop_kernels(controllers=None) -> None:
+    """The closed loop's kernel: a tiny run of the bench with each of ``controllers`` (default: every
+    registered one, which also exercises their Python-side design); a controller whose tiny run fails is
+    skipped (e.g. a tuning unfit for this scene): it costs its first real run the compile, nothing else."""
+    from ..control import CONTROLLERS
+    from .scene import load_scene
+    from .testbed import Testbed
+
+    scene = load_scene("bench_strut", WARM_UP_SCENE)
+    for name in CONTROLLERS if controllers is None else controllers:
+        with contextlib.suppress(Exception), contextlib.redirect_stderr(io.StringIO()):
+            Testbed(scene.with_controller(name)).run(progress=False)
+
+
+def compile_kernels(controllers=None) -> float:
+    """Compile (or load from numba's cache) every kernel: :func:`compile_signal_kernels` and
+    :func:`compile_loop_kernels`; seconds taken."""
+    t0 = time.perf_counter()
+    compile_signal_kernels()
+    compile_loop_kernels(controllers)
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":  # python -m mslms.testbed.warm
+    print(f"kernels compiled or loaded in {compile_kernels():.1f} s")
