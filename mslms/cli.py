@@ -52,8 +52,10 @@ def _cmd_paper(args) -> int:
     overrides = dict(parse_override(s) for s in args.set)
     if args.quick:
         overrides.setdefault("duration_s", 0.1)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be an integer >= 1")
     cfg = PaperConfig().overridden(**overrides)
-    result = reproduce(cfg)
+    result = reproduce(cfg, workers=args.workers)
     out = Path(args.out)
     write_json(out / "summary.json", result.summary())
     figures = [] if args.no_figures else write_paper_figures(result, out)
@@ -369,6 +371,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a parameter, e.g. --set lam=0.01 (repeatable)",
     )
     pp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    pp.add_argument(
+        "--workers",
+        type=int,
+        help="cases run side by side (default: one per CPU; 1: one after the other; the same bits)",
+    )
     pp.set_defaults(func=_cmd_paper)
     pr = sub.add_parser("run", help="run a scene: control off, then on; per-tone attenuation")
     pr.add_argument("scene", help="scene file (TOML), e.g. scenes/gearbox_mesh.toml")

@@ -1,14 +1,13 @@
 """Session set-up shared by every test module.
 
-Under pytest-xdist (the README's command runs ``-n auto``) the controller process compiles every numba kernel
-once before the workers start (:func:`mslms.testbed.warm.compile_kernels`): the workers then load numba's
-cache instead of compiling the same kernels side by side and writing the same cache entries at once.  A
-serial run (``-n 0``, or no pytest-xdist) skips it: each kernel compiles when a test first needs it.
+Under pytest-xdist (the README's command runs ``-n auto``) the controller process has every numba kernel
+compiled once before the workers start (:func:`mslms.testbed.warm.compile_kernels_in_two_processes`): the
+workers then load numba's cache instead of compiling the same kernels side by side and writing the same cache
+entries at once.  A serial run (``-n 0``, or no pytest-xdist) skips it: each kernel compiles when a test first
+needs it.
 """
 
 from __future__ import annotations
-
-import time
 
 
 def pytest_configure(config):
@@ -16,11 +15,9 @@ def pytest_configure(config):
         return
     if not getattr(config.option, "numprocesses", None) or config.option.collectonly:
         return
-    from mslms.testbed.warm import compile_kernels
+    from mslms.testbed.warm import compile_kernels_in_two_processes
 
-    t0 = time.perf_counter()
-    compile_kernels(["fxlms"])  # one closed loop compiles the loop's kernel in every mode
-    config._mslms_warm_s = time.perf_counter() - t0
+    config._mslms_warm_s = compile_kernels_in_two_processes()
 
 
 def pytest_report_header(config):

@@ -11,8 +11,8 @@ Oracles:
 * on that plant a dead actuator is isolated, then gets exactly the documented full-level probe and no
   control, its weights stay zero, and it is taken back once it moves the structure again;
 * the gearbox: a dead stack of ``scenes/gearbox_actuator_fault.toml`` is isolated and reported while the
-  other three keep the mesh tone down, and the plant change of ``gearbox_plant_change`` (which reshapes every
-  column) isolates nothing.
+  other three keep the mesh tone down (that the plant change of ``gearbox_plant_change``, which reshapes
+  every column, isolates nothing is checked on that scene's own run, in tests/test_plant_change_scene.py).
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ from mslms.testbed.testbed import Testbed
 
 REPO = Path(__file__).resolve().parents[1]
 FAULT_SCENE = REPO / "scenes" / "gearbox_actuator_fault.toml"
-CHANGE_SCENE = REPO / "scenes" / "gearbox_plant_change.toml"
 M = 2
 
 
@@ -195,15 +194,6 @@ def test_gearbox_dead_stack_is_isolated_and_the_other_three_keep_the_mesh_tone_d
     # after the isolation piezo1 is commanded the probe alone: no control drive
     k = round(a["first_isolated_s"] * r.control_hz) + 10
     assert np.std(r.drive[k:, 1]) > 0.9 * r.scene.controller.online_noise_v
-
-
-def test_gearbox_plant_change_isolates_no_stack():
-    """The heavier deck reshapes every column (their gains along the old ones fall to about 0.3) but keeps
-    their level within a few dB: nothing is isolated."""
-    r = Testbed(load_scene(CHANGE_SCENE, [("sim.on_s", 3.5)])).run()
-    assert r.actuator_health and not any(h["isolations"] for h in r.actuator_health)
-    levels = np.array(r.online["actuator_paths"]["level_db"], dtype=float)
-    assert np.min(levels) > ISOLATE_DB + 3.0
 
 
 def test_cli_reports_the_isolated_stack(tmp_path, capsys):

@@ -38,7 +38,7 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_a_shipped_scene(tmp_path):
     )
     wheel = next(dist.glob("mslms-*.whl"))
     venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", str(venv)], cwd=tmp_path)
+    _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)  # this pip installs into it
     py = venv / "bin" / "python"
     site = Path(
         _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=tmp_path).strip()
@@ -46,10 +46,18 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_a_shipped_scene(tmp_path):
     # the dependencies (mujoco, numba, ...) come from this environment, after the new one's own site-packages,
     # so that `mslms` itself can only be the wheel's (this environment has the project installed editable)
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    _run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)], cwd=tmp_path)
+    _run(
+        [sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", "--no-index", str(wheel)],
+        cwd=tmp_path,
+    )
     empty = tmp_path / "empty"
     empty.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    # the installed copy has no compiled kernels cached (numba keys its cache on the source file's path), and
+    # compiling them again would be most of this test's time: what it checks is the package, so the runs use
+    # the Python reference loop with numba off (the compiled kernels are held to that loop bit for bit elsewhere)
+    env["NUMBA_DISABLE_JIT"] = "1"
+    python_loop = ["--set", "sim.engine=python", "--set", "identification.duration_s=1"]
     where = _run([str(py), "-c", "import mslms; print(mslms.__file__)"], cwd=empty, env=env).strip()
     assert Path(where).is_relative_to(venv), where
     mslms = venv / "bin" / "mslms"
@@ -57,7 +65,18 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_a_shipped_scene(tmp_path):
     for name in ("bench_strut", "gearbox_mesh", "gearbox_realistic", "gearbox_runup"):
         assert name in listing
     _run(
-        [str(mslms), "run", "bench_strut", "--out", "x", "--set", "sim.on_s=0.3", "--no-figures", "--no-progress"],
+        [
+            str(mslms),
+            "run",
+            "bench_strut",
+            "--out",
+            "x",
+            "--set",
+            "sim.on_s=0.3",
+            "--no-figures",
+            "--no-progress",
+            *python_loop,
+        ],
         cwd=empty,
         env=env,
     )
@@ -68,7 +87,18 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_a_shipped_scene(tmp_path):
     assert 'model = "models/bench_strut.xml"' in mine
     (empty / "mine.toml").write_text(mine)
     _run(
-        [str(mslms), "run", "./mine.toml", "--out", "y", "--set", "sim.on_s=0.2", "--no-figures", "--no-progress"],
+        [
+            str(mslms),
+            "run",
+            "./mine.toml",
+            "--out",
+            "y",
+            "--set",
+            "sim.on_s=0.2",
+            "--no-figures",
+            "--no-progress",
+            *python_loop,
+        ],
         cwd=empty,
         env=env,
     )

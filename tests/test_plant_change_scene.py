@@ -5,20 +5,27 @@ copied from a run:
 * with online identification (the scene's default), every referenced line is back to 30 dB at every foot
   within 2 s of the change and stays there, nothing diverges, the model's error at every referenced line
   ends below -20 dB (against the changed plant's impulse response), and the auxiliary noise, scheduled
-  down, costs at most 3 dB at any foot at the end.
+  down, costs at most 3 dB at any foot at the end;
+* the actuator supervisor isolates no stack: the heavier deck reshapes every column of the path but keeps
+  its level within a few dB.
+
+One run of the scene with online identification serves every check of it (the longest scene of the suite).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from mslms.control.actuator_health import ISOLATE_DB
 from mslms.testbed.evaluate import summarize
 from mslms.testbed.scene import load_scene
 from mslms.testbed.testbed import Testbed
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "gearbox_plant_change.toml"
+pytestmark = pytest.mark.slow  # the scene's acceptance checks: two 5 s runs of the gearbox
 
 
 def _summary(overrides=()):
@@ -26,8 +33,13 @@ def _summary(overrides=()):
 
 
 @pytest.fixture(scope="module")
-def online():
-    return _summary()
+def online_run():
+    return Testbed(load_scene(SCENE)).run()
+
+
+@pytest.fixture(scope="module")
+def online(online_run):
+    return summarize(online_run)
 
 
 def test_a_fixed_model_diverges_after_the_change_and_the_run_says_so():
@@ -60,3 +72,12 @@ def test_the_model_ends_below_minus_20_db_at_every_referenced_line(online):
     assert max(end.values()) < -20.0, end
     (refit,) = online["online_path"]["refits"]  # one identification, after the change, solved on its record
     assert 2.5 < refit["by_s"] < 4.5 and refit["samples"] > 2 * (4 * 512 + 6), refit
+
+
+def test_the_plant_change_isolates_no_stack(online_run):
+    """The column gains along the old model fall to about 0.3, but their levels stay within a few dB of the
+    offline ones: well above the isolation threshold."""
+    r = online_run
+    assert r.actuator_health and not any(h["isolations"] for h in r.actuator_health)
+    levels = np.array(r.online["actuator_paths"]["level_db"], dtype=float)
+    assert np.min(levels) > ISOLATE_DB + 3.0

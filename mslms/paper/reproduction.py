@@ -26,6 +26,8 @@ disturbance over the horizon in place of eq. 26's hold.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
@@ -312,18 +314,36 @@ class PaperResult:
         return "\n".join(lines)
 
 
-def reproduce_setting(cfg: PaperConfig) -> PaperResult:
-    """All cases x algorithms of one setting, and MPSM-LMS (and its variant) on the robustness plants."""
-    runs = {c: {a: run_case(cfg, c, a) for a in cfg.algorithms} for c in PAPER_CASES}
-    robust = {
-        p.label: {c: {a: run_case(cfg, c, a, p) for a in _robust_algos(cfg)} for c in PAPER_CASES}
-        for p in cfg.robustness
-    }
+def _run_all(jobs: list[tuple], workers: int | None) -> list[CaseRun]:
+    """:func:`run_case` of every ``(cfg, case, algo, plant)`` in ``jobs``, in order, on ``workers`` threads
+    (default one per core; 1: one after the other).  The runs are independent and their block loop is compiled
+    code that releases the GIL, so each gives the bits it gives alone."""
+    n = min(len(jobs), os.cpu_count() or 1) if workers is None else workers
+    if n < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if n == 1:
+        return [run_case(*job) for job in jobs]
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="mslms-paper") as pool:
+        return list(pool.map(lambda job: run_case(*job), jobs))
+
+
+def reproduce_setting(cfg: PaperConfig, workers: int | None = None) -> PaperResult:
+    """All cases x algorithms of one setting, and MPSM-LMS (and its variant) on the robustness plants; the runs
+    side by side on ``workers`` threads (:func:`_run_all`)."""
+    nominal = [(c, a, None) for c in PAPER_CASES for a in cfg.algorithms]
+    plants = [(p, c, a) for p in cfg.robustness for c in PAPER_CASES for a in _robust_algos(cfg)]
+    done = iter(_run_all([(cfg, c, a, p) for c, a, p in nominal] + [(cfg, c, a, p) for p, c, a in plants], workers))
+    runs: dict = {c: {} for c in PAPER_CASES}
+    for c, a, _ in nominal:
+        runs[c][a] = next(done)
+    robust: dict = {p.label: {c: {} for c in PAPER_CASES} for p in cfg.robustness}
+    for p, c, a in plants:
+        robust[p.label][c][a] = next(done)
     return PaperResult(config=cfg, runs=runs, robustness=robust)
 
 
-def reproduce(cfg: PaperConfig) -> PaperResult:
+def reproduce(cfg: PaperConfig, workers: int | None = None) -> PaperResult:
     """The paper setting ``cfg`` with its realistic-latency setting ``cfg.realistic()`` attached."""
-    result = reproduce_setting(cfg)
-    result.realistic_latency = reproduce_setting(cfg.realistic())
+    result = reproduce_setting(cfg, workers)
+    result.realistic_latency = reproduce_setting(cfg.realistic(), workers)
     return result

@@ -7,8 +7,8 @@ MuJoCo model itself (a model never crosses a process boundary) and returns the r
 written by the parent, so a remote worker needs no access to the output folder.
 
 Each worker warms up once (:class:`WarmUp`, a worker plugin): it imports MuJoCo and the testbed and runs a
-tiny closed loop with every registered controller, so the compiled kernels are loaded (numba's cache) before
-the first point.  Each worker
+tiny closed loop, so the compiled kernels are loaded (numba's cache) before the first point; on a local
+cluster the parent compiles them first, so that the workers load one cache instead of each writing it.  Each worker
 also keeps the control paths it identified: every point of a study whose scene differs only in the
 controller or in ``plant.mass_scale``/``plant.stiffness_scale`` is designed on the same nominal plant (what
 :attr:`~mslms.testbed.testbed.Testbed.identification` identifies), so it is identified once per worker and
@@ -41,14 +41,15 @@ _IDENTS: OrderedDict[str, object] = OrderedDict()
 
 
 def warm_up() -> float:
-    """Import MuJoCo and the testbed and compile (or load from numba's cache) every kernel, with a tiny closed
-    loop of every registered controller (:func:`mslms.testbed.warm.compile_kernels`); seconds taken.  A
-    failure here only costs the first point that meets it the same failure, reported there."""
+    """Import MuJoCo and the testbed and compile (or load from numba's cache) every kernel, with one tiny closed
+    loop (:func:`mslms.testbed.warm.compile_kernels`: the controller's modes are run-time values, so one
+    controller loads the kernels every point needs); seconds taken.  A failure here only costs the first point
+    that meets it the same failure, reported there."""
     t0 = time.perf_counter()
     try:
         from ..testbed.warm import compile_kernels
 
-        compile_kernels()
+        compile_kernels(["fxlms"])
     except Exception as exc:  # the points report any real problem themselves
         logging.getLogger("mslms.study").warning("worker warm-up failed: %s", exc)
     return time.perf_counter() - t0

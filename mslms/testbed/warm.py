@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import contextlib
 import io
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -33,11 +35,17 @@ def compile_signal_kernels() -> None:
     """The signal-level kernels (block and streaming forms, the path simulator, the noise generator and the
     predictor): a few samples of a filtered-x controller, which compiles the specialised loops too."""
     from ..control import ControlPath, kernels, make_controller, run_signal
+    from ..control.simulate import PathSimulator
 
     path = ControlPath.from_tf([0.0, 0.5], [1.0, -0.2])
     ctrl = make_controller("fxlms", n_refs=1, n_act=1, n_err=1, taps=2, mu=0.01, path=path)
     t = np.arange(16) / 16.0
-    run_signal(ctrl, np.sin(2 * np.pi * t), np.cos(2 * np.pi * t), path=path)
+    r, d = np.sin(2 * np.pi * t)[:, None], np.cos(2 * np.pi * t)[:, None]
+    run_signal(ctrl, r, d, path=path)
+    # the general loop alone: the reference the specialised loops are held to
+    sim = PathSimulator(path)
+    y, e, w = np.zeros((16, 1)), np.zeros((16, 1)), np.zeros((16, ctrl.taps))
+    kernels.run_block_general(ctrl._ib, ctrl._fb, r, d, sim.path.fir, sim.history, y, e, w, 1, 0)
     ctrl.reset()
     ctrl.output(np.zeros(1))
     ctrl.adapt(np.zeros(1))
@@ -68,5 +76,41 @@ def compile_kernels(controllers=None) -> float:
     return time.perf_counter() - t0
 
 
-if __name__ == "__main__":  # python -m mslms.testbed.warm
-    print(f"kernels compiled or loaded in {compile_kernels():.1f} s")
+def compile_kernels_in_two_processes(timeout_s: float = 1800.0) -> float:
+    """:func:`compile_kernels` split over two child processes that run side by side: the signal-level kernels
+    in one, the closed loop's in the other (with FxLMS only); seconds taken.
+
+    Both compile the shared per-sample bodies (``_output``, ``_adapt``) on a cold cache, for the same
+    signature, so either one's cache entry is right; on a warm cache both only load.  The wall time is that of
+    the longer half (on a 2-core machine about 0.75 of the serial one).
+    """
+    t0 = time.perf_counter()
+    procs = [
+        subprocess.Popen([sys.executable, "-m", __name__, "--part", part], stdout=subprocess.DEVNULL)
+        for part in ("signal", "loop")
+    ]
+    for p in procs:
+        if p.wait(timeout=timeout_s) != 0:
+            raise RuntimeError(f"compiling the kernels failed: {' '.join(map(str, p.args))} exited {p.returncode}")
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m mslms.testbed.warm", description=__doc__.splitlines()[0])
+    ap.add_argument("--part", choices=("all", "signal", "loop"), default="all")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    if args.part in ("all", "signal"):
+        compile_signal_kernels()
+    if args.part == "all":
+        compile_loop_kernels()
+    elif args.part == "loop":
+        compile_loop_kernels(["fxlms"])  # one closed loop compiles the loop's kernel in every mode
+    print(f"kernels ({args.part}) compiled or loaded in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
