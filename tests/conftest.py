@@ -20,6 +20,7 @@ def pytest_configure(config):
     config._mslms_warm_s = compile_kernels_in_two_processes()
 
 
-def pytest_report_header(config):
+def pytest_terminal_summary(terminalreporter, config):
     s = getattr(config, "_mslms_warm_s", None)
-    return None if s is None else f"numba kernels compiled or loaded before the workers started: {s:.1f} s"
+    if s is not None:  # outside pytest's own clock: say it, so that the suite's whole time can be read
+        terminalreporter.write_line(f"numba kernels compiled or loaded before the workers started: {s:.1f} s")
