@@ -53,12 +53,20 @@ def regressors(ow, M, L, R, Ls, n):
     return np.stack(cols, axis=1)
 
 
-def test_refit_equals_numpy_least_squares_and_finds_the_path():
-    M, L, R, Ls, n = 2, 3, 2, 12, 400
+def scratch(M, L, R, Ls):
+    """The refit's scratch (``og``): the normal equations' rows, four CG vectors per sensor, a row of
+    per-sensor scalars, the tones' row last (the layout of ``kernels._shapes``)."""
+    nv = M * Ls + R
+    return np.zeros((max(nv, M * R + 2) + 4 * L + 2, max(nv, L * M * R, 4 * L)))
+
+
+# L = 3: one pass of the grouped products short of a full group; 5 and 6: a full group of four and a remainder
+@pytest.mark.parametrize(("M", "L", "R", "Ls"), [(2, 3, 2, 12), (1, 5, 2, 6), (2, 6, 2, 5)])
+def test_refit_equals_numpy_least_squares_and_finds_the_path(M, L, R, Ls):
+    n = 400
     fir = np.random.default_rng(1).standard_normal((L, M, Ls)) * np.exp(-np.arange(Ls) / 3.0)
     ow = record(M, L, R, Ls, n, fir)
-    nv = M * Ls + R
-    og = np.zeros((nv + 5, nv))
+    og = scratch(M, L, R, Ls)
     sp = 0.3 * fir  # the warm start: must not matter
     assert K._refit(ow, og, sp, np.zeros((0, K.N_HL)), M, L, R, Ls, n, np.zeros((M, R, 2)), False)
     X = regressors(ow, M, L, R, Ls, n)
@@ -66,20 +74,36 @@ def test_refit_equals_numpy_least_squares_and_finds_the_path():
     want = sol[: M * Ls].T.reshape(L, M, Ls)
     np.testing.assert_allclose(sp, want, rtol=0, atol=1e-9 * np.abs(want).max())
     assert err_db(sp, fir) < -30.0  # interference 0.01 against unit noise: about -40 dB
-    # the tones' coefficients went to og[n + 4] (sensor-major), the numpy ones are the last R of each column
-    np.testing.assert_allclose(og[nv + 4, : L * R], sol[M * Ls :].T.ravel(), atol=1e-9)
+    # the tones' coefficients went to the last row (sensor-major), the numpy ones are the last R of each column
+    np.testing.assert_allclose(og[-1, : L * R], sol[M * Ls :].T.ravel(), atol=1e-9)
 
 
-def test_refit_skips_an_isolated_sensor():
-    M, L, R, Ls, n = 2, 2, 2, 8, 300
+@pytest.mark.parametrize(("L", "isolated"), [(2, (1,)), (6, (1, 4))])
+def test_refit_skips_an_isolated_sensor(L, isolated):
+    M, R, Ls, n = 2, 2, 8, 300
     fir = np.random.default_rng(2).standard_normal((L, M, Ls))
     ow = record(M, L, R, Ls, n, fir)
-    nv = M * Ls + R
     sp = np.zeros((L, M, Ls))
     hl = np.zeros((L, K.N_HL))
-    hl[1, K.H_STATUS] = 1.0
-    K._refit(ow, np.zeros((nv + 5, nv)), sp, hl, M, L, R, Ls, n, np.zeros((M, R, 2)), False)
-    assert np.all(sp[1] == 0.0) and err_db(sp[:1], fir[:1]) < -30.0
+    hl[list(isolated), K.H_STATUS] = 1.0
+    K._refit(ow, scratch(M, L, R, Ls), sp, hl, M, L, R, Ls, n, np.zeros((M, R, 2)), False)
+    healthy = [l for l in range(L) if l not in isolated]
+    assert np.all(sp[list(isolated)] == 0.0) and err_db(sp[healthy], fir[healthy]) < -30.0
+
+
+def test_each_sensor_gets_the_bits_it_gets_alone():
+    """The sensors' conjugate gradients run side by side, four to a pass over the normal equations: each
+    sensor's model is bit for bit the one a refit of that sensor alone gives (its own record's columns)."""
+    M, L, R, Ls, n = 2, 6, 2, 8, 300
+    fir = np.random.default_rng(3).standard_normal((L, M, Ls))
+    ow = record(M, L, R, Ls, n, fir, interference=0.3)
+    sp = 0.5 * fir
+    K._refit(ow, scratch(M, L, R, Ls), sp, np.zeros((0, K.N_HL)), M, L, R, Ls, n, np.zeros((M, R, 2)), False)
+    for l in range(L):
+        alone = np.concatenate([ow[:, :M], ow[:, M + l : M + l + 1], ow[:, M + L :]], axis=1)
+        one = 0.5 * fir[l : l + 1].copy()
+        K._refit(alone, scratch(M, 1, R, Ls), one, np.zeros((0, K.N_HL)), M, 1, R, Ls, n, np.zeros((M, R, 2)), False)
+        assert np.array_equal(one[0], sp[l]), l
 
 
 def test_weight_step_equals_a_ridge_least_squares_solve():
@@ -88,13 +112,12 @@ def test_weight_step_equals_a_ridge_least_squares_solve():
     M, L, R, Ls, n = 2, 3, 2, 10, 500
     fir = np.random.default_rng(3).standard_normal((L, M, Ls)) * np.exp(-np.arange(Ls) / 3.0)
     ow = record(M, L, R, Ls, n, fir, interference=0.0)
-    nv = M * Ls + R
-    og = np.zeros((nv + 5, nv))
+    og = scratch(M, L, R, Ls)
     sp = np.zeros((L, M, Ls))
     w0 = np.random.default_rng(4).standard_normal((M, R, 2))
     w = w0.copy()
     K._refit(ow, og, sp, np.zeros((0, K.N_HL)), M, L, R, Ls, n, w, True)
-    tones = og[nv + 4, : L * R].reshape(L, R)
+    tones = og[-1, : L * R].reshape(L, R)
     refs = ow[Ls - 1 :, M + L :]
     s = np.arange(Ls - 1, n)
     rows, rhs = [], []

@@ -277,7 +277,7 @@ def _shapes(ib):
     tail = ((lh, N_HL), (lh,), (mo, Ls if on else 0), (lc, R if lc else 0, ib[I_OTH] if lc else 0))
     cap = ib[I_OWIN] if lc else 0  # the refit ("cleaned" only)
     nv = M * Ls + R if cap else 0
-    og = (max(nv, M * R + 2) + 5 if cap else 0, max(nv, L * M * R) if cap else 0)
+    og = (max(nv, M * R + 2) + 4 * L + 2 if cap else 0, max(nv, L * M * R, 4 * L) if cap else 0)
     refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), og)
     return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit
 
@@ -1050,6 +1050,57 @@ def _keep_for_refit(st, e, t, M, L, R, Ls, cap, first):
     osp[O_NW] = k + 1.0
 
 
+@_inline
+def _refit_products(G, og, base, L, n, sc):
+    """z_l = G p_l for every sensor l still iterating (``sc[2L + l]``), four sensors to a pass over G.
+
+    Each product sums G[a, c] p_l[c] over c in order from 0.0, as a product of its own would, so every sensor's
+    iterates are the bits it gets alone; four independent sums per pass over a row keep the adder busy
+    (a single sum waits on each addition) and read G once for four sensors."""
+    l = 0
+    while l < L:
+        i0 = i1 = i2 = i3 = -1
+        k = 0
+        while l < L and k < 4:
+            if sc[2 * L + l] != 0.0:
+                if k == 0:
+                    i0 = l
+                elif k == 1:
+                    i1 = l
+                elif k == 2:
+                    i2 = l
+                else:
+                    i3 = l
+                k += 1
+            l += 1
+        if k == 0:
+            break
+        # a missing member repeats the first: computed, not written
+        i1 = i1 if k > 1 else i0
+        i2 = i2 if k > 2 else i0
+        i3 = i3 if k > 3 else i0
+        p0, p1, p2, p3 = og[base + 4 * i0 + 2], og[base + 4 * i1 + 2], og[base + 4 * i2 + 2], og[base + 4 * i3 + 2]
+        z0, z1, z2, z3 = og[base + 4 * i0 + 3], og[base + 4 * i1 + 3], og[base + 4 * i2 + 3], og[base + 4 * i3 + 3]
+        for a in range(n):
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            s3 = 0.0
+            for c in range(n):
+                g = G[a, c]
+                s0 += g * p0[c]
+                s1 += g * p1[c]
+                s2 += g * p2[c]
+                s3 += g * p3[c]
+            z0[a] = s0
+            if k > 1:
+                z1[a] = s1
+            if k > 2:
+                z2[a] = s2
+            if k > 3:
+                z3[a] = s3
+
+
 @_jit
 def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
     """The least-squares path model of one identification's record, written into ``sp`` (L, M, Ls).
@@ -1105,12 +1156,17 @@ def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
             for s in range(K):
                 acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + L + q2]
             G[M * Ls + q, M * Ls + q2] = acc
-    base = og.shape[0] - 5  # the vectors' rows, after the normal equations'
-    x, r, p, z, tones = og[base], og[base + 1], og[base + 2], og[base + 3], og[base + 4]
-    solved = 0
+    # the sensors' conjugate gradients run side by side (they share G): four vectors per sensor, then one row of
+    # per-sensor scalars, then the tones' row (the last, which _jump reads)
+    base = og.shape[0] - 4 * L - 2
+    sc = og[og.shape[0] - 2]  # [0, L): r.z; [L, 2L): |b|^2; [2L, 3L): iterating; [3L, 4L): set up
+    tones = og[og.shape[0] - 1]
     for l in range(L):
+        sc[2 * L + l] = 0.0
+        sc[3 * L + l] = 0.0
         if hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0:
             continue
+        x, r, p, z = og[base + 4 * l], og[base + 4 * l + 1], og[base + 4 * l + 2], og[base + 4 * l + 3]
         # right-hand side (into z), the warm start (the present model; the tones' terms from zero)
         bb = 0.0
         for m in range(M):
@@ -1138,21 +1194,34 @@ def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
             z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
             p[a] = z[a]
             rz += r[a] * z[a]
-        for _ in range(REFIT_MAX_ITER):
+        sc[l], sc[L + l], sc[2 * L + l], sc[3 * L + l] = rz, bb, 1.0, 1.0
+    for _ in range(REFIT_MAX_ITER):
+        going = False
+        for l in range(L):
+            if sc[2 * L + l] == 0.0:
+                continue
+            r = og[base + 4 * l + 1]
             rr = 0.0
             for a in range(n):
                 rr += r[a] * r[a]
-            if not rr > REFIT_TOL * REFIT_TOL * bb:  # converged (or not finite: checked below)
-                break
+            if not rr > REFIT_TOL * REFIT_TOL * sc[L + l]:  # converged (or not finite: checked below)
+                sc[2 * L + l] = 0.0
+            else:
+                going = True
+        if not going:
+            break
+        _refit_products(G, og, base, L, n, sc)  # q = G p of every iterating sensor, kept in its z
+        for l in range(L):
+            if sc[2 * L + l] == 0.0:
+                continue
+            x, r, p, z = og[base + 4 * l], og[base + 4 * l + 1], og[base + 4 * l + 2], og[base + 4 * l + 3]
             pq = 0.0
-            for a in range(n):  # q = G p, kept in z until the step is known
-                acc = 0.0
-                for c in range(n):
-                    acc += G[a, c] * p[c]
-                z[a] = acc
-                pq += p[a] * acc
+            for a in range(n):
+                pq += p[a] * z[a]
             if not pq > 0.0:
-                break
+                sc[2 * L + l] = 0.0
+                continue
+            rz = sc[l]
             alpha = rz / pq
             for a in range(n):
                 x[a] += alpha * p[a]
@@ -1162,9 +1231,14 @@ def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
                 z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
                 rz_new += r[a] * z[a]
             beta = rz_new / rz
-            rz = rz_new
+            sc[l] = rz_new
             for a in range(n):
                 p[a] = z[a] + beta * p[a]
+    solved = 0
+    for l in range(L):
+        if sc[3 * L + l] == 0.0:
+            continue
+        x = og[base + 4 * l]
         ok = True
         for a in range(M * Ls):
             if not np.isfinite(x[a]):
