@@ -16,6 +16,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, replace
 
@@ -245,11 +246,13 @@ class Testbed:
         return {"lines_hz": tuple(lines), "feedforward_hz": tuple(ff), "fs_hz": float(control_hz)}
 
     # ---- runs ------------------------------------------------------------------------------------------
-    def run(self, progress: bool = False) -> SimResult:
+    def run(self, progress: bool = False, stop=None) -> SimResult:
         """Settle, identify (nominal plant), control-off baseline, control on; the scene's controller.
 
         The excitation, references and sensor noise are generated chunk by chunk (``_CHUNK_TICKS``): what a
-        run holds in memory is its control-rate records, not the physics-rate inputs.
+        run holds in memory is its control-rate records, not the physics-rate inputs.  ``stop`` (a
+        ``threading.Event``), once set, ends the run at its next chunk with :class:`RunStopped` (what a
+        Ctrl-C does to a run on another thread, which cannot receive the signal itself).
         """
         t_wall = time.perf_counter()
         s = self.scene.sim
@@ -283,7 +286,7 @@ class Testbed:
             from tqdm import tqdm
 
             bar = tqdm(total=n, unit="tick", desc=f"{self.scene.name}: {self.scene.controller.name}", leave=False)
-        prog = _Progress(bar, total=n, label=f"{self.scene.name}: {self.scene.controller.name}")
+        prog = _Progress(bar, total=n, label=f"{self.scene.name}: {self.scene.controller.name}", stop=stop)
         loop.reset()
         t_loop = time.perf_counter()
         try:
@@ -506,14 +509,16 @@ class Testbed:
             from tqdm import tqdm
 
             bar = tqdm(total=len(names), unit="run", desc=f"{self.scene.name}: compare", leave=False)
+        stop = threading.Event()
         with ThreadPoolExecutor(max_workers=n, thread_name_prefix="mslms-compare") as pool:
-            futures = {pool.submit(tb.run): name for name, tb in testbeds.items()}
+            futures = {pool.submit(tb.run, stop=stop): name for name, tb in testbeds.items()}
             try:
                 for f in as_completed(futures):
-                    f.result()  # the first failure stops the comparison (the other runs are abandoned)
+                    f.result()  # the first failure stops the comparison
                     if bar is not None:
                         bar.update(1)
-            except BaseException:
+            except BaseException:  # an error or Ctrl-C: the other runs stop at their next chunk
+                stop.set()
                 for f in futures:
                     f.cancel()
                 raise
@@ -624,6 +629,10 @@ def _warn_unstable_feedback(ctrl, ident: PathIdentification | None) -> None:
         print(f"mslms: {msg}", file=sys.stderr)
 
 
+class RunStopped(Exception):
+    """A run stopped from outside (:meth:`Testbed.run`'s ``stop``) before it ended; it wrote nothing."""
+
+
 @dataclass
 class _Progress:
     """The progress bar, and one line on stderr with the wall time a long run will take (measured over its
@@ -636,10 +645,14 @@ class _Progress:
     t0: float = 0.0
     announced: bool = False
 
+    stop: object = None  # a threading.Event: when set, the run stops at its next chunk (RunStopped)
+
     ESTIMATE_AFTER_S = 2.0
     LONG_S = 60.0
 
     def __call__(self, n):
+        if self.stop is not None and self.stop.is_set():
+            raise RunStopped(f"{self.label}: stopped")
         if self.bar is not None:
             self.bar.update(n)
         if self.t0 == 0.0:
