@@ -434,9 +434,13 @@ def test_browser_renders_scene_and_gui(tmp_path, scene, ident):
             page.wait_for_selector("canvas", timeout=20000)
             page.get_by_text("controller", exact=False).first.wait_for(timeout=20000)
             page.wait_for_timeout(5000)
+            # software WebGL (SwiftShader) on two cores: a screenshot of the animating scene took 29 s here with
+            # the simulation running (the default limit is 30 s); paused, the page has no new poses to draw
+            h.source.command("paused", True)
+            page.wait_for_timeout(1000)
             shot = tmp_path / "viewer.png"
-            page.screenshot(path=str(shot))
-            canvas_png = page.locator("canvas").first.screenshot()
+            page.screenshot(path=str(shot), timeout=120_000)
+            canvas_png = page.locator("canvas").first.screenshot(timeout=120_000)
             body = page.inner_text("body")
         finally:
             browser.close()
