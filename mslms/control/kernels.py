@@ -22,7 +22,7 @@ _jit = njit(cache=True, _nrt=False, nogil=True)  # nogil: the viewer draws while
 # compiled once as functions of their own, which every entry point calls (LLVM still inlines across them
 # where it pays): inlined at the IR level, each caller typed and compiled its own copy, _adapt_live twice
 # inside _adapt, and a fresh clone spent 4-5 minutes per entry point compiling (measured 538 s for the block
-# and streaming forms; 93 s now).  Call them with int64 scalars, never a literal (``np.int64(0)``, not
+# and streaming forms; 77 s now).  Call them with int64 scalars, never a literal (``np.int64(0)``, not
 # ``0``): a literal argument compiles a specialisation of its own (tests/test_compile_once.py).
 _inline = njit(cache=True, _nrt=False, nogil=True, inline="always")
 
