@@ -44,6 +44,11 @@ def parse_override(text: str) -> tuple[str, object]:
     return key, value
 
 
+def _check_workers(args) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be an integer >= 1")
+
+
 def _cmd_paper(args) -> int:
     from .core.atomic import write_json
     from .paper.reproduction import PaperConfig, reproduce
@@ -52,8 +57,7 @@ def _cmd_paper(args) -> int:
     overrides = dict(parse_override(s) for s in args.set)
     if args.quick:
         overrides.setdefault("duration_s", 0.1)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be an integer >= 1")
+    _check_workers(args)
     cfg = PaperConfig().overridden(**overrides)
     result = reproduce(cfg, workers=args.workers)
     out = Path(args.out)
@@ -126,8 +130,7 @@ def _cmd_compare(args) -> int:
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: must be an integer >= 1")
+    _check_workers(args)
     base = Testbed(_scene(args))
     results = base.compare(names, progress=not args.no_progress, workers=args.workers)
     summaries = {name: summarize(r) for name, r in results.items()}

@@ -7,6 +7,7 @@ scene file or a command-line override that is wrong is reported in words a user 
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -76,3 +77,13 @@ def check_array(name: str, value: Any, ndim: int | None = None, shape: tuple | N
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"{name} must be finite, got {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
     return arr
+
+
+def thread_count(workers: int | None, jobs: int) -> int:
+    """Threads for ``jobs`` independent runs: ``workers`` (>= 1), or by default one per core, at most one per
+    job."""
+    if workers is None:
+        return max(1, min(jobs, os.cpu_count() or 1))
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    return workers

@@ -26,7 +26,6 @@ disturbance over the horizon in place of eq. 26's hold.
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, fields, replace
 
@@ -34,7 +33,7 @@ import numpy as np
 from scipy import signal as sps
 
 from ..control import ControlPath, controller_needs, get_controller, make_controller, run_signal
-from ..core.validation import check_float, check_int
+from ..core.validation import check_float, check_int, thread_count
 from ..signals import PAPER_CASES, paper_case
 from ..signals.plants import first_order_lag_delay, second_order_plant
 
@@ -314,31 +313,25 @@ class PaperResult:
         return "\n".join(lines)
 
 
-def _run_all(jobs: list[tuple], workers: int | None) -> list[CaseRun]:
-    """:func:`run_case` of every ``(cfg, case, algo, plant)`` in ``jobs``, in order, on ``workers`` threads
-    (default one per core; 1: one after the other).  The runs are independent and their block loop is compiled
-    code that releases the GIL, so each gives the bits it gives alone."""
-    n = min(len(jobs), os.cpu_count() or 1) if workers is None else workers
-    if n < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    if n == 1:
-        return [run_case(*job) for job in jobs]
-    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="mslms-paper") as pool:
-        return list(pool.map(lambda job: run_case(*job), jobs))
-
-
 def reproduce_setting(cfg: PaperConfig, workers: int | None = None) -> PaperResult:
-    """All cases x algorithms of one setting, and MPSM-LMS (and its variant) on the robustness plants; the runs
-    side by side on ``workers`` threads (:func:`_run_all`)."""
-    nominal = [(c, a, None) for c in PAPER_CASES for a in cfg.algorithms]
-    plants = [(p, c, a) for p in cfg.robustness for c in PAPER_CASES for a in _robust_algos(cfg)]
-    done = iter(_run_all([(cfg, c, a, p) for c, a, p in nominal] + [(cfg, c, a, p) for p, c, a in plants], workers))
-    runs: dict = {c: {} for c in PAPER_CASES}
-    for c, a, _ in nominal:
-        runs[c][a] = next(done)
-    robust: dict = {p.label: {c: {} for c in PAPER_CASES} for p in cfg.robustness}
-    for p, c, a in plants:
-        robust[p.label][c][a] = next(done)
+    """All cases x algorithms of one setting, and MPSM-LMS (and its variant) on the robustness plants.
+
+    The runs go side by side on ``workers`` threads (default one per core; 1: one after the other): they are
+    independent and their block loop is compiled code that releases the GIL, so each gives the bits it gives
+    alone."""
+    jobs = [(c, a, None) for c in PAPER_CASES for a in cfg.algorithms]
+    jobs += [(c, a, p) for p in cfg.robustness for c in PAPER_CASES for a in _robust_algos(cfg)]
+    n = thread_count(workers, len(jobs))
+    if n == 1:
+        out = [run_case(cfg, *job) for job in jobs]
+    else:
+        with ThreadPoolExecutor(max_workers=n, thread_name_prefix="mslms-paper") as pool:
+            out = list(pool.map(lambda job: run_case(cfg, *job), jobs))
+    done = {(c, a, None if p is None else p.label): r for (c, a, p), r in zip(jobs, out, strict=True)}
+    runs = {c: {a: done[c, a, None] for a in cfg.algorithms} for c in PAPER_CASES}
+    robust = {
+        p.label: {c: {a: done[c, a, p.label] for a in _robust_algos(cfg)} for c in PAPER_CASES} for p in cfg.robustness
+    }
     return PaperResult(config=cfg, runs=runs, robustness=robust)
 
 

@@ -49,7 +49,7 @@ def warm_up() -> float:
     try:
         from ..testbed.warm import compile_kernels
 
-        compile_kernels(["fxlms"])
+        compile_kernels()
     except Exception as exc:  # the points report any real problem themselves
         logging.getLogger("mslms.study").warning("worker warm-up failed: %s", exc)
     return time.perf_counter() - t0

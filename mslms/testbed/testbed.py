@@ -25,6 +25,7 @@ import numpy as np
 
 from ..control import Decentralized, Watchdog, controller_needs, get_controller, make_controller
 from ..control.registry import uses_path_model
+from ..core.validation import thread_count
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer
 from . import records
@@ -497,9 +498,7 @@ class Testbed:
         testbeds = {name: self.with_controller(name) for name in names}
         if any(n != "off" for n in names):
             self.identification  # noqa: B018  (one path model for all)
-        n = min(len(names), os.cpu_count() or 1) if workers is None else workers
-        if n < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
+        n = thread_count(workers, len(names))
         if n == 1 or len(names) == 1:
             return {name: tb.run(progress=progress) for name, tb in testbeds.items()}
         from concurrent.futures import ThreadPoolExecutor, as_completed

@@ -53,32 +53,28 @@ def compile_signal_kernels() -> None:
     kernels.auxiliary_noise(1, 0, 0)
 
 
-def compile_loop_kernels(controllers=None) -> None:
-    """The closed loop's kernel: a tiny run of the bench with each of ``controllers`` (default: every
-    registered one, which also exercises their Python-side design); a controller whose tiny run fails is
-    skipped (e.g. a tuning unfit for this scene): it costs its first real run the compile, nothing else."""
-    from ..control import CONTROLLERS
+def compile_loop_kernels() -> None:
+    """The closed loop's kernel: a tiny run of the bench with FxLMS (the loop and the controller kernels it
+    calls; every controller and mode runs the same compiled code)."""
     from .scene import load_scene
     from .testbed import Testbed
 
-    scene = load_scene("bench_strut", WARM_UP_SCENE)
-    for name in CONTROLLERS if controllers is None else controllers:
-        with contextlib.suppress(Exception), contextlib.redirect_stderr(io.StringIO()):
-            Testbed(scene.with_controller(name)).run(progress=False)
+    with contextlib.redirect_stderr(io.StringIO()):
+        Testbed(load_scene("bench_strut", WARM_UP_SCENE).with_controller("fxlms")).run(progress=False)
 
 
-def compile_kernels(controllers=None) -> float:
+def compile_kernels() -> float:
     """Compile (or load from numba's cache) every kernel: :func:`compile_signal_kernels` and
     :func:`compile_loop_kernels`; seconds taken."""
     t0 = time.perf_counter()
     compile_signal_kernels()
-    compile_loop_kernels(controllers)
+    compile_loop_kernels()
     return time.perf_counter() - t0
 
 
 def compile_kernels_in_two_processes(timeout_s: float = 1800.0) -> float:
     """:func:`compile_kernels` split over two child processes that run side by side: the signal-level kernels
-    in one, the closed loop's in the other (with FxLMS only); seconds taken.
+    in one, the closed loop's in the other; seconds taken.
 
     Both compile the shared per-sample bodies (``_output``, ``_adapt``) on a cold cache, for the same
     signature, so either one's cache entry is right; on a warm cache both only load.  The wall time is that of
@@ -104,10 +100,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     if args.part in ("all", "signal"):
         compile_signal_kernels()
-    if args.part == "all":
+    if args.part in ("all", "loop"):
         compile_loop_kernels()
-    elif args.part == "loop":
-        compile_loop_kernels(["fxlms"])  # one closed loop compiles the loop's kernel in every mode
     print(f"kernels ({args.part}) compiled or loaded in {time.perf_counter() - t0:.1f} s")
     return 0
 
