@@ -69,7 +69,15 @@ def _cmd_paper(args) -> int:
 
 
 #: keys of [controller] that are not the algorithm's own parameters
-_CONTROLLER_SECTION_KEYS = {"name", "structure", "limit_v", "filtered_reference", "isolate_sensors", "tuning"}
+_CONTROLLER_SECTION_KEYS = {
+    "name",
+    "structure",
+    "limit_v",
+    "filtered_reference",
+    "reference_filter",
+    "isolate_sensors",
+    "tuning",
+}
 
 
 def _scene(args, controller: str | None = None):

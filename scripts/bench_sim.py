@@ -3,7 +3,9 @@
 Per physics step, on the gearbox model: the baseline (``mujoco.mj_step(m, d, nstep=n)``: MuJoCo's own loop,
 no Python per step), the loop with excitation and sampling but no controller, and the closed loop with every
 registered controller (4x4, identified path), each in the compiled loop and (for the loop without a
-controller and FxLMS) in the Python reference loop.  Repetitions are interleaved (every row once, then
+controller and FxLMS) in the Python reference loop; every controller that filters its reference again with
+the phasor form (``controller.reference_filter = "phasor"``), and FxLMS with all 15 mesh lines referenced
+(30 references, mu 0.002) in both forms.  Repetitions are interleaved (every row once, then
 again): min and spread (max - min over min) per row.  Then the peak RSS of ``mslms run`` of the bench scene
 at two on-window lengths, each in its own process.
 
@@ -22,7 +24,8 @@ from pathlib import Path
 
 import mujoco
 
-from mslms.control import controller_names
+from mslms.control import controller_names, controller_needs, get_controller
+from mslms.control.registry import filters_reference
 from mslms.testbed.loop import ClosedLoop
 from mslms.testbed.scene import load_scene
 from mslms.testbed.testbed import Testbed
@@ -30,6 +33,8 @@ from mslms.testbed.testbed import Testbed
 REPO = Path(__file__).resolve().parents[1]
 SCENE = REPO / "scenes" / "gearbox_mesh.toml"
 BENCH = REPO / "scenes" / "bench_strut.toml"
+#: the first two sidebands of each mesh harmonic (31-tooth mesh), shaft orders: with the harmonics, all 15 lines
+SIDEBANDS = (29, 30, 32, 33, 60, 61, 63, 64, 91, 92, 94, 95)
 
 
 def _peak_rss_mib(on_s: float) -> tuple[float, float]:
@@ -75,10 +80,12 @@ def main():
         mujoco.mj_step(m, d, nstep=n_steps)
         return time.perf_counter() - t
 
-    def closed(engine, name):
+    def closed(engine, name, overrides=()):
         ctrl = None
+        sc = load_scene(SCENE, list(overrides)) if overrides else scene
+        refs = Testbed(sc).references(block.shaft_angle_rad) if overrides else ref
         if name != "off":
-            ctrl = Testbed(scene, ident).with_controller(name).controller(plant.drive_limits)
+            ctrl = Testbed(sc, ident).with_controller(name).controller(plant.drive_limits)
             ctrl.warm_up()
         loop = loops[engine]
 
@@ -88,7 +95,7 @@ def main():
             if ctrl is not None:
                 ctrl.reset()
             t = time.perf_counter()
-            loop.run(n_ticks, excitation=exc, reference=ref if ctrl is not None else None, controller=ctrl)
+            loop.run(n_ticks, excitation=exc, reference=refs if ctrl is not None else None, controller=ctrl)
             dt = time.perf_counter() - t
             run.diverged = ctrl is not None and ctrl.divergence is not None
             return dt
@@ -101,6 +108,14 @@ def main():
     rows["python loop: excitation + sampling, no controller"] = closed("python", "off")
     for name in controller_names():
         rows[f"compiled closed loop, 4x4 {name}"] = closed("compiled", name)
+    phasor = [("controller.reference_filter", "phasor")]
+    for name in controller_names():
+        cls = get_controller(name)
+        if filters_reference(cls, "filtered" in controller_needs(cls) and scene.controller.filtered_reference):
+            rows[f"compiled closed loop, 4x4 {name}, phasor reference"] = closed("compiled", name, phasor)
+    every_line = [("reference.shaft_orders", list(SIDEBANDS)), ("controller.mu", 0.002)]
+    rows["compiled closed loop, 4x4 fxlms, 15 lines referenced"] = closed("compiled", "fxlms", every_line)
+    rows["compiled closed loop, 4x4 fxlms, 15 lines, phasor"] = closed("compiled", "fxlms", every_line + phasor)
     rows["python closed loop, 4x4 fxlms"] = closed("python", "fxlms")
     for fn in rows.values():  # compile / warm every path before timing
         fn()
@@ -114,11 +129,11 @@ def main():
         f"gearbox model, physics {physics_hz:g} Hz, control {physics_hz / div:g} Hz, path {ident.path.n_taps} taps, "
         f"{args.seconds:g} s simulated per row, {args.reps} interleaved repetitions\n"
     )
-    print(f"{'loop':<56}{'us/step':>9}{'spread':>8}{'x real time':>13}{'x bare':>8}")
+    print(f"{'loop':<60}{'us/step':>9}{'spread':>8}{'x real time':>13}{'x bare':>8}")
     for label, ts in times.items():
         lo, hi = min(ts), max(ts)
         flag = "  (diverged)" if getattr(rows[label], "diverged", False) else ""
-        print(f"{label:<56}{lo * 1e6:>9.2f}{(hi - lo) / lo:>8.1%}{1 / (lo * physics_hz):>13.2f}{lo / base:>8.3f}{flag}")
+        print(f"{label:<60}{lo * 1e6:>9.2f}{(hi - lo) / lo:>8.1%}{1 / (lo * physics_hz):>13.2f}{lo / base:>8.3f}{flag}")
 
     lengths = [float(x) for x in args.memory.split(",") if x.strip()]
     if lengths:

@@ -128,6 +128,21 @@ def test_decentralized_structure_runs_under_the_compiled_engine(gearbox):
     _assert_same(py, co)
 
 
+@pytest.mark.parametrize("name", ["fxlms", "mpsm-lms", "sm-lms2"])
+def test_compiled_equals_python_with_the_phasor_filtered_reference(gearbox, name):
+    tb = Testbed(
+        load_scene(
+            REPO / "scenes" / "gearbox_mesh.toml",
+            [*SHORT, *FEATURES, ("sensing.delay_samples", 2), ("controller.reference_filter", "phasor")],
+        )
+    )
+    tb._ident = gearbox._ident
+    py, _ = _runs(tb, name, "python")
+    co, c_co = _runs(tb, name, "compiled")
+    _assert_same(py, co)
+    assert c_co.phasor_pairs == 3 and np.any(c_co.filtered_reference())
+
+
 def _one_shot_reference(tb: Testbed):
     """What Testbed.run records, computed the plain way: inputs generated at once, one Python-loop call for
     the off window, one per weight snapshot for the on window (the weights read after each)."""

@@ -266,6 +266,27 @@ def test_live_commands_and_divergence(scene, ident):
     assert s.t_s == pytest.approx(0.01) and s.divergence is None
 
 
+def test_live_view_runs_the_phasor_filtered_reference(scene, ident):
+    """A scene with the phasor form: the view's controllers are built without the switchable online
+    identification (the phasor needs a fixed model), and the feet move as they do with the FIR form."""
+    from dataclasses import replace
+
+    from mslms.viz.live import LiveSim
+
+    snaps = {}
+    for form in ("fir", "phasor"):
+        sim = LiveSim(
+            replace(scene, controller=replace(scene.controller, reference_filter=form)),
+            controller="fxlms",
+            identification=ident,
+        )
+        assert (sim.ctrl.phasor_pairs > 0) == (form == "phasor") and sim.ctrl.online.on == (form == "fir")
+        for _ in range(30):
+            snaps[form] = sim.step()
+    assert snaps["phasor"].divergence is None
+    close(snaps["phasor"].foot_rms, snaps["fir"].foot_rms, 1e-3)  # measured: within 2e-5 after 0.3 s
+
+
 def test_server_scene_poses_and_exaggeration(scene, ident):
     from mslms.viz.app import start_view
 

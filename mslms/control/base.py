@@ -153,6 +153,7 @@ _STATE_SECTIONS = (
     K.S_HW,
     K.S_EO,
     K.S_AH,
+    K.S_PHW,  # the phasor gains are computed again from the model at the first sample
 )
 
 
@@ -235,6 +236,7 @@ class Controller:
             if path is None:
                 raise ValueError(f"online path identification for {self.name!r} needs an initial path model (path=...)")
             self.path = ControlPath(fir=resized_fir(path.fir, self.online.taps))  # the exact ARX form no longer holds
+        self._check_reference_filter()
         self._actuators: list[ActuatorHealth] = []  # one per actuator with online identification (_reset_online)
         if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
             raise ValueError(
@@ -245,6 +247,25 @@ class Controller:
         self._build()
 
     # ---- construction ---------------------------------------------------------------------------------
+    @property
+    def phasor_pairs(self) -> int:
+        """Sine/cosine reference pairs whose filtered reference comes from the path's complex gain
+        (``reference_filter = "phasor"``); 0 when it is the path model's FIR."""
+        return self.n_refs // 2 if getattr(self.params, "reference_filter", "fir") == "phasor" else 0
+
+    def _check_reference_filter(self) -> None:
+        if getattr(self.params, "reference_filter", "fir") != "phasor":
+            return
+        why = None
+        if not self.filtered:
+            why = "a filtered reference (fxlms, or filtered=True)"
+        elif self.n_refs % 2:
+            why = f"references in sine/cosine pairs (an even number), got {self.n_refs}"
+        elif self.online.on:
+            why = "a fixed path model (online identification changes the model every sample: use 'fir')"
+        if why is not None:
+            raise ValueError(f"reference_filter = 'phasor' for {self.name!r} needs {why}")
+
     def _design(self) -> dict[int, np.ndarray]:
         """Design arrays of the feedback law by section (SMC direction, MPSMC matrices)."""
         return {}
@@ -257,6 +278,8 @@ class Controller:
         Ls = self.path.n_taps if self.filtered or on else 1
         th = self.online.cancel_taps if self.online.scheme == "cleaned" else 0
         H = max(T + Ls - 1 if T else 0, th)  # the cancelling filter reads the reference history too
+        if self.phasor_pairs:  # no model over the history: the weights' taps, and two samples for the frequency
+            H = max(T, 2)
         design = self._design()
         self._design_arrays = design
         n = design[K.S_A].shape[0] if K.S_A in design else 0
@@ -281,6 +304,7 @@ class Controller:
         ib[K.I_OSEED], ib[K.I_OTH], ib[K.I_OACT] = self.online.seed, th, 1
         ib[K.I_OWIN] = self.online.identify_samples if self.online.refit and th else 0
         ib[K.I_OJUMP] = int(self.online.refit_weights)
+        ib[K.I_PHP] = self.phasor_pairs
         offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
         offsets[1:] = np.cumsum([math.prod(shape) for shape in K.section_shapes(ib)])
         ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
@@ -541,6 +565,11 @@ class Controller:
         if not self._ib[K.I_DIV]:
             return None
         return Divergence(index=int(self._ib[K.I_DIVK]), reason=K.DIV_REASONS[int(self._ib[K.I_DIVWHY])])
+
+    def filtered_reference(self) -> np.ndarray:
+        """Copy of the newest filtered reference x'_{l,m,r} (L, M, R) of the last drive (empty when the
+        controller filters none): the path model applied to the reference, by its FIR or its complex gain."""
+        return self._section(K.S_XF).reshape(-1, self.n_act, self.n_refs, max(self.taps, 1))[..., 0].copy()
 
     @property
     def feedforward_output(self) -> np.ndarray:

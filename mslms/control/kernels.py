@@ -39,7 +39,8 @@ I_ONL, I_OSEED, I_OTH = 24, 25, 26  # online path identification: scheme, noise 
 I_OACT = 27  # online identification active (1) or paused (0: no noise, the model held)
 I_OWIN = 28  # the refit's record: samples of one identification it holds (0: no least-squares refit)
 I_OJUMP = 29  # the refit also solves the feedforward weights on its record (1) or leaves them to adapt (0)
-I_OFF = 30  # offsets of the float sections start here
+I_PHP = 30  # the filtered reference from the path's complex gain: sine/cosine reference pairs P (0: the FIR)
+I_OFF = 31  # offsets of the float sections start here
 
 # feedforward rules
 FF_NONE, FF_LMS, FF_NLMS, FF_SMLMS1 = 0, 1, 2, 3
@@ -101,6 +102,13 @@ State = namedtuple(
         # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then its conjugate-
         # gradient vectors and the tones (the last 5 rows): (max(n, M R + 2) + 5, max(n, L M R))
         "og",
+        # the filtered reference from the path model's complex gain at each reference pair's frequency
+        # (``reference_filter = "phasor"``, :func:`_phasor_reference`): per pair and path G(w0), G'(w0) as
+        # (Re G, Im G, Re G', Im G'), (P, L, M, 4); per pair w0 (rad/sample) and whether they are set, (P, 2);
+        # scratch cos(w i), sin(w i) of the model's taps, (Ls, 2)
+        "phg",
+        "phw",
+        "phc",
     ],
 )
 (
@@ -142,6 +150,9 @@ State = namedtuple(
     S_AH,
     S_OW,
     S_OG,
+    S_PHG,
+    S_PHW,
+    S_PHC,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -279,7 +290,9 @@ def _shapes(ib):
     nv = M * Ls + R if cap else 0
     og = (max(nv, M * R + 2) + 4 * L + 2 if cap else 0, max(nv, L * M * R, 4 * L) if cap else 0)
     refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), og)
-    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit
+    P = ib[I_PHP]
+    phasor = ((P, L if P else 0, M if P else 0, 4 if P else 0), (P, 2 if P else 0), (Ls if P else 0, 2 if P else 0))
+    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit + phasor
 
 
 @_jit
@@ -331,6 +344,9 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_AH).reshape(sh[S_AH]),
         _sec(ib, fb, S_OW).reshape(sh[S_OW]),
         _sec(ib, fb, S_OG).reshape(sh[S_OG]),
+        _sec(ib, fb, S_PHG).reshape(sh[S_PHG]),
+        _sec(ib, fb, S_PHW).reshape(sh[S_PHW]),
+        _sec(ib, fb, S_PHC).reshape(sh[S_PHC]),
     )
 
 
@@ -532,6 +548,67 @@ def _lines_model_step(st, L, M, n, nae):
         X[c] = yh[c]
 
 
+#: the phasor filtered reference refreshes a pair's gains when its frequency has moved by more than this over
+#: the model's length (rad/sample times taps): the first-order expansion in between is then off by at most
+#: (PHASOR_SPAN)^2 / 2 = 5e-7 of the gains' scale (G'' is at most Ls^2 times the taps' absolute sum)
+PHASOR_SPAN = 1e-3
+
+
+@_jit
+def _phasor_gains(sp, phg, phc, p, w, L, M, Ls):
+    """G_lm(w) = sum_i sp[l, m, i] e^{-j w i} and its derivative in w, G'_lm(w) = sum_i -j i sp[l, m, i]
+    e^{-j w i}, of every path, into ``phg[p]`` as (Re G, Im G, Re G', Im G')."""
+    for i in range(Ls):
+        phc[i, 0] = np.cos(w * i)
+        phc[i, 1] = np.sin(w * i)
+    for l in range(L):
+        for m in range(M):
+            gr = gi = dr = di = 0.0
+            for i in range(Ls):
+                g = sp[l, m, i]
+                c, s = phc[i, 0], phc[i, 1]
+                gr += g * c
+                gi -= g * s
+                dr -= i * g * s
+                di -= i * g * c
+            phg[p, l, m, 0] = gr
+            phg[p, l, m, 1] = gi
+            phg[p, l, m, 2] = dr
+            phg[p, l, m, 3] = di
+
+
+@_jit
+def _phasor_reference(st, L, M, P, Ls):
+    """The newest filtered reference xf[:, :, :, 0] from the path model's complex gain, for references that
+    come in sine/cosine pairs (columns 2p, 2p + 1: sin(theta_p), cos(theta_p)).
+
+    A sinusoid through an FIR in steady state is the sinusoid scaled and shifted by the FIR's complex gain G
+    at its frequency w: sum_i g_i sin(theta - w i) = Re G sin(theta) + Im G cos(theta), and
+    sum_i g_i cos(theta - w i) = Re G cos(theta) - Im G sin(theta), with G = sum_i g_i e^{-j w i}.  Two
+    multiply-adds per path and reference instead of the model's Ls taps.  Each pair's frequency is the phase
+    step of its newest two samples (the tachometer's instantaneous frequency), and G at it is G(w0) + G'(w0)
+    (w - w0) from the gains of the last refresh at w0, refreshed once w has moved PHASOR_SPAN / Ls from w0.
+    Exact for a steady tone; for a moving one it differs from the FIR by what the frequency did within the
+    model's length (the FIR's output holds the tone's past phases, this the present frequency)."""
+    rbuf, xf, sp, phg, phw, phc = st.rbuf, st.xf, st.sp, st.phg, st.phw, st.phc
+    span = PHASOR_SPAN / Ls
+    for p in range(P):
+        s0, c0 = rbuf[2 * p, 0], rbuf[2 * p + 1, 0]
+        s1, c1 = rbuf[2 * p, 1], rbuf[2 * p + 1, 1]
+        w = np.arctan2(s0 * c1 - c0 * s1, c0 * c1 + s0 * s1)  # theta_k - theta_{k-1}
+        if phw[p, 1] == 0.0 or abs(w - phw[p, 0]) > span:
+            _phasor_gains(sp, phg, phc, p, w, L, M, Ls)
+            phw[p, 0] = w
+            phw[p, 1] = 1.0
+        dw = w - phw[p, 0]
+        for l in range(L):
+            for m in range(M):
+                gr = phg[p, l, m, 0] + dw * phg[p, l, m, 2]
+                gi = phg[p, l, m, 1] + dw * phg[p, l, m, 3]
+                xf[l, m, 2 * p, 0] = gr * s0 + gi * c0
+                xf[l, m, 2 * p + 1, 0] = gr * c0 - gi * s0
+
+
 @_jit
 def _output(cfg, ib, st, r, t, y_out):
     """Drive for reference row ``r[t]`` (R,) into row ``y_out[t]`` (M,)."""
@@ -561,7 +638,13 @@ def _output(cfg, ib, st, r, t, y_out):
                     for q in range(R):
                         for j in range(T - 1, 0, -1):
                             xf[l, m, q, j] = xf[l, m, q, j - 1]
-                        xf[l, m, q, 0] = _dot4(sp, l, m, rbuf, q, Ls)
+            if ib[I_PHP] > 0:
+                _phasor_reference(st, L, M, ib[I_PHP], Ls)
+            else:
+                for l in range(L):
+                    for m in range(M):
+                        for q in range(R):
+                            xf[l, m, q, 0] = _dot4(sp, l, m, rbuf, q, Ls)
         for m in range(M):
             acc = 0.0
             for q in range(R):

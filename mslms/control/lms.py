@@ -27,6 +27,13 @@ class LMSParams(Params):
     taps: int = pfield(2, low=1, doc="adaptive FIR taps per reference and actuator")
     mu: float = pfield(0.01, low=0.0, low_open=True, doc="step size")
     leakage: float = pfield(0.0, low=0.0, doc="leakage gamma: w <- (1 - mu gamma) w - ...")
+    reference_filter: str = pfield(
+        "fir",
+        choices=("fir", "phasor"),
+        doc="how a filtered reference is formed: 'fir' (the path model's FIR over the reference history, any "
+        "reference) or 'phasor' (the model's complex gain at each sine/cosine pair's frequency: exact for a "
+        "steady tone, needs reference pairs and a fixed model)",
+    )
 
     def check(self) -> None:
         if self.mu * self.leakage >= 1.0:

@@ -53,6 +53,14 @@ def uses_path_model(cls: type[Controller], filtered: bool = False) -> bool:
     return cls.fb_law != K.FB_NONE or (cls.needs_path and cls.ff_rule != K.FF_NONE) or bool(filtered)
 
 
+def filters_reference(cls: type[Controller], filtered: bool = False) -> bool:
+    """Whether controller class ``cls`` (with the ``filtered`` option as given) filters its reference through
+    the path model (what its ``reference_filter`` parameter chooses the form of)."""
+    from . import kernels as K
+
+    return cls.ff_rule != K.FF_NONE and (cls.needs_path or bool(filtered))
+
+
 def model_based(name: str) -> bool:
     """Whether controller ``name`` has model-based (MPSMC) feedback, whose loop ``mslms design`` analyses."""
     return "model" in controller_needs(get_controller(name))

@@ -166,6 +166,10 @@ class ControllerSection:
     # feedforward of every algorithm that has the option (nlms, sm-lms1/2, mpsm-lms) filtered through the
     # identified path: the strut paths have well over 90 degrees of phase at the mesh tones
     filtered_reference: bool = True
+    # how a filtered reference is formed: "fir" (the path model over the reference history) or "phasor" (the
+    # model's complex gain at each tachometer pair's frequency, mslms.control.kernels._phasor_reference:
+    # needs reference.quadrature and a fixed model); applies to every controller that filters its reference
+    reference_filter: str = "fir"
     # fault tolerance: a failed error sensor (non-finite, stuck, implausible) is isolated and the controller
     # goes on with the others (mslms.control.base.Watchdog.isolate_sensors)
     isolate_sensors: bool = True
@@ -198,6 +202,14 @@ class ControllerSection:
             err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
         if self.online_path not in SCHEMES:
             err("online_path", self.online_path, " or ".join(SCHEMES))
+        if self.reference_filter not in ("fir", "phasor"):
+            err("reference_filter", self.reference_filter, "'fir' or 'phasor'")
+        if self.reference_filter == "phasor" and self.online_path != "off":
+            err(
+                "reference_filter",
+                self.reference_filter,
+                "'fir' with online identification (the model moves every sample)",
+            )
         if self.online_path != "off" and self.structure != "multichannel":
             err("online_path", self.online_path, "'off' with structure = 'decentralized'")
         if not self.online_refresh_s > 0:
@@ -475,6 +487,11 @@ def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple
     for name, cls in SECTIONS.items():
         sections[name] = _section(cls, name, data.get(name, {}), where)
     _check_controller(sections["controller"], where)
+    if sections["controller"].reference_filter == "phasor" and not sections["reference"].quadrature:
+        raise SceneError(
+            f"{where}: controller.reference_filter = 'phasor' needs reference.quadrature = true (a sine and a "
+            "cosine per line, whose complex gain it applies)"
+        )
     faults = _faults(data.get("faults", {}), sections["plant"], where)
     changes = _changes(data.get("changes", {}), where)
     return Scene(

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from ..control import Decentralized, Watchdog, controller_needs, get_controller, make_controller
-from ..control.registry import uses_path_model
+from ..control.registry import filters_reference, uses_path_model
 from ..core.validation import thread_count
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer
@@ -216,11 +216,15 @@ class Testbed:
                 kw["path"] = idn.path
             if "filtered" in needs:
                 kw.setdefault("filtered", c.filtered_reference)
+            if filters_reference(cls, kw.get("filtered", False)):
+                kw.setdefault("reference_filter", c.reference_filter)
             if "model" in needs:
                 kw["model"] = idn.arx
             if "lines" in needs:
                 kw |= self.line_frequencies(idn.control_hz)
             scheme = c.online_path if online_scheme is None else online_scheme
+            if kw.get("reference_filter") == "phasor" and c.online_path == "off":
+                scheme = "off"  # a fixed model: the 3D view's switchable identification is not built for it
             if scheme != "off" and uses_path_model(cls, kw.get("filtered", False)):
                 kw["online"] = replace(c.online_settings(self.scene.sim.seed), scheme=scheme)
             return make_controller(cls.name, self.n_refs, idn.path.n_act, idn.path.n_err, **kw)
