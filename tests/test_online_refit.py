@@ -135,6 +135,36 @@ def test_weight_step_equals_a_ridge_least_squares_solve():
     np.testing.assert_array_equal(w[:, :, 1], w0[:, :, 1])  # the newest taps only
 
 
+@pytest.mark.parametrize("budget", [1.0, 997.0, 20_000.0])
+def test_a_refit_in_slices_is_the_bits_of_the_refit_at_once_and_swaps_at_its_end(budget):
+    """The refit spread over calls of about ``budget`` multiply-adds each (the kernel's background solve):
+    model and weights bit for bit those of the refit done at once, nothing swapped in before the last call,
+    and about (its work) / budget calls (at budget 1: one item, a dot product or a row, per call)."""
+    M, L, R, Ls, n = 2, 3, 2, 12, 200
+    fir = np.random.default_rng(5).standard_normal((L, M, Ls)) * np.exp(-np.arange(Ls) / 3.0)
+    ow = record(M, L, R, Ls, n, fir, interference=0.05)
+    w0 = np.random.default_rng(6).standard_normal((M, R, 2))
+    sp1, w1 = 0.5 * fir, w0.copy()
+    assert K._refit(ow, scratch(M, L, R, Ls), sp1, np.zeros((0, K.N_HL)), M, L, R, Ls, n, w1, True)
+    sp2, w2 = 0.5 * fir, w0.copy()
+    og, rs = scratch(M, L, R, Ls), np.zeros(K.N_RS)
+    rs[K.RS_STAGE], rs[K.RS_K], rs[K.RS_JUMP] = K.RF_NOISE, n, 1.0
+    calls = 0
+    while True:
+        calls += 1
+        done = K._refit_slice(ow, og, sp2, np.zeros((0, K.N_HL)), M, L, R, Ls, w2, rs, budget)
+        if done:
+            break
+        assert np.array_equal(sp2, 0.5 * fir) and np.array_equal(w2, w0), calls  # nothing swapped in yet
+        assert rs[K.RS_STAGE] != K.RF_IDLE and calls < 10**6
+    assert np.array_equal(sp1, sp2) and np.array_equal(w1, w2) and not np.array_equal(w1, w0)
+    assert rs[K.RS_STAGE] == K.RF_IDLE and rs[K.RS_ITER] > 5
+    nv, K_ = M * Ls + R, n
+    dots = M * M * (2 * Ls - 1) + R * M * Ls + R * R + L * nv  # products over the record, K_ each
+    work = dots * K_ + rs[K.RS_ITER] * L * nv * nv  # ...and the iterations' products alone: a lower bound
+    assert calls >= 0.9 * work / max(budget, 1.0) if budget > 1.0 else calls > dots + rs[K.RS_ITER] * nv
+
+
 # ---- closed loop, signal level: a plant change --------------------------------------------------------
 A, B = true_path(1), true_path(2)
 REFIT = dict(holdoff_samples=200, identify_samples=1500, noise_v=1.0)
@@ -186,11 +216,12 @@ def test_the_weight_step_removes_most_of_the_tone_at_once(runs):
     assert 20 * math.log10(before / after) > 15.0, (before, after)
 
 
-def test_chunked_equals_one_shot_with_a_refit():
+@pytest.mark.parametrize("work", [0, 3000])
+def test_chunked_equals_one_shot_with_a_refit(work):
     true_a, true_b = A, B
     n, k1 = 6500, 4000
     r, d = signals(n, 1.0)
-    kw = dict(REFIT, refit=True, refit_weights=True)
+    kw = dict(REFIT, refit=True, refit_weights=True, refit_work=work)
 
     def go(cuts):
         c = build("cleaned", true_a.copy(), seed=3, **kw)
@@ -211,6 +242,33 @@ def test_chunked_equals_one_shot_with_a_refit():
     assert err_db(one[0].online_model().fir, true_b) < -25.0  # a refit did happen
 
 
+def test_a_refit_beside_the_loop_swaps_the_same_model_in_later():
+    """The plant-change run with the solve spread over the ticks after the identification (refit_work) and
+    at once: the sliced run swaps its model in some hundreds of samples later, and that model is bit for bit
+    the one the other run has held since its refit (the model is held after an identification); the run
+    reports the solve while it is in progress."""
+    models, running = {}, {}
+    for work in (0, 700):
+        c = build("cleaned", A.copy(), seed=3, cmu=1e-3, **REFIT, refit=True, refit_weights=True, refit_work=work)
+        blk = Block(c, A)
+        r, d = signals(7000, 1.0)
+        d = d + 0.05 * np.random.default_rng(7).standard_normal(d.shape)
+        seen, busy = [], []
+        for a in range(0, 7000, 50):
+            if a == 4000:
+                blk.true = B
+            blk.run(r[a : a + 50], d[a : a + 50])
+            st = c.online_status()
+            seen.append((a + 50, st["refits"], c.online_model().fir.copy()))
+            busy.append(st["refit_running"])
+        models[work], running[work] = seen, busy
+    first = {w: next(i for i, (_, k, _) in enumerate(seen) if k == 1) for w, seen in models.items()}
+    assert 4 <= first[700] - first[0] <= 30, first  # 50-sample chunks: 200 to 1500 samples later
+    assert np.array_equal(models[700][first[700]][2], models[0][first[700]][2])
+    assert not np.array_equal(models[700][first[700] - 1][2], models[0][first[700] - 1][2])
+    assert any(running[700]) and not any(running[0])
+
+
 # ---- settings -----------------------------------------------------------------------------------------
 def test_refit_settings_are_checked():
     with pytest.raises(ValueError, match=r"online\.refit must be false with online_path 'eriksson'"):
@@ -219,6 +277,8 @@ def test_refit_settings_are_checked():
         OnlinePath(scheme="cleaned", refit_weights=True)
     with pytest.raises(ValueError, match=r"online\.refit must be true or false"):
         OnlinePath(scheme="cleaned", refit=1)
+    with pytest.raises(ValueError, match=r"online\.refit_work must be .*>= 0.*-1"):
+        OnlinePath(scheme="cleaned", refit=True, refit_work=-1)
 
 
 @pytest.mark.parametrize(
@@ -226,6 +286,8 @@ def test_refit_settings_are_checked():
     [
         ("controller.online_refit", "yes", "online_refit = 'yes' must be true or false"),
         ("controller.online_refit_weights", True, "online_refit_weights = True is invalid"),
+        ("controller.online_refit_work", -5, "online_refit_work = -5 is invalid"),
+        ("controller.online_refit_work", 0.5, "online_refit_work = 0.5 must be an integer"),
     ],
 )
 def test_bad_refit_keys_are_one_line_errors(key, value, match):

@@ -287,6 +287,32 @@ def test_live_view_runs_the_phasor_filtered_reference(scene, ident):
     close(snaps["phasor"].foot_rms, snaps["fir"].foot_rms, 1e-3)  # measured: within 2e-5 after 0.3 s
 
 
+def test_live_view_makes_the_scenes_plant_changes_once(ident):
+    """[changes.NAME] in the view: made at their time to the plant and its shadow (the baseline stays the
+    current plant's), reported, once (a reset keeps the changed plant and does not make it again)."""
+    import mujoco
+
+    from mslms.viz.live import LiveSim
+
+    change = [("changes.deck.at_s", 0.05), ("changes.deck.what", "mass"), ("changes.deck.target", "deck")]
+    sc = load_scene(SCENE, [("sim.settle_s", 0.2), *change, ("changes.deck.scale", 1.5)])
+    sim = LiveSim(sc, controller="off", identification=ident)
+    deck = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, "deck")
+    m0 = float(sim.model.body_mass[deck])
+    for _ in range(5):
+        s = sim.step()
+    assert float(sim.model.body_mass[deck]) == m0 and float(sim.shadow_plant.model.body_mass[deck]) == m0
+    s = sim.step()  # the chunk from 0.05 s
+    assert "plant change deck: mass of deck x1.5 at 0.05 s" in s.message
+    assert float(sim.model.body_mass[deck]) == pytest.approx(1.5 * m0)
+    assert float(sim.shadow_plant.model.body_mass[deck]) == pytest.approx(1.5 * m0)
+    close(s.strut_rms, s.strut_rms_off, 1e-9)  # no control: the plant still equals its shadow
+    sim.command("reset")
+    for _ in range(8):
+        s = sim.step()
+    assert float(sim.model.body_mass[deck]) == pytest.approx(1.5 * m0)
+
+
 def test_server_scene_poses_and_exaggeration(scene, ident):
     from mslms.viz.app import start_view
 

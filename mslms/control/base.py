@@ -478,8 +478,9 @@ class Controller:
         """Online identification now: ``noise_v`` (rms per actuator, V), ``noise_db`` (power relative to the
         full level), ``model_noise`` (the model's estimate of the noise's mean square at the sensors),
         ``modelling_error`` and ``control_error`` (fast mean squares of f and e - Ŝ v, per sensor) with their
-        ``floors``, ``excess`` (ρ), ``step`` (normalised modelling step), ``refits`` (least-squares refits so far)
-        and ``refit_samples`` (the last one's record); None without online identification."""
+        ``floors``, ``excess`` (ρ), ``step`` (normalised modelling step), ``refits`` (least-squares refits so far),
+        ``refit_samples`` (the last one's record) and ``refit_running`` (a refit's solve in progress beside the
+        loop); None without online identification."""
         if not self.online.on:
             return None
         o = self._section(K.S_OS)
@@ -499,6 +500,7 @@ class Controller:
             step=float(o[K.O_MUS]),
             refits=int(o[K.O_NREFIT]),
             refit_samples=int(o[K.O_REFITK]),
+            refit_running=bool(o[K.O_RS + K.RS_STAGE] != K.RF_IDLE),
         )
 
     def arm_watchdog(self, mean_square: float, per_sensor=None) -> None:

@@ -173,16 +173,30 @@ N_HL = 10
 # ---- online identification (section S_OS): settings, then state ------------------------------------
 O_SIGMA, O_MUMAX, O_MUMIN, O_HMU, O_PC, O_RISE, O_BETA, O_G2MIN, O_KAPPA, O_DEAD, O_GC = range(11)
 O_HOLDN, O_EPS, O_IDN = 11, 12, 13  # settings: hold-off before the large step; irreducible share; its budget
-O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC, O_HOLD, O_PFS = range(14, 28)
-O_STILL, O_SETTLE, O_BUD = 28, 29, 30
-O_NW = 31  # samples of the present identification in the refit's record
-O_QUIET = 32  # samples the noise stays at its lowest level after a refit
-O_NREFIT, O_REFITK = 33, 34  # refits so far; samples in the last one's record
-N_OS = 35
+O_RWORK = 14  # setting: the refit's work per tick, multiply-adds (0: all of it in the tick it starts)
+O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC, O_HOLD, O_PFS = range(15, 29)
+O_STILL, O_SETTLE, O_BUD = 29, 30, 31
+O_NW = 32  # samples of the present identification in the refit's record
+O_QUIET = 33  # samples the noise stays at its lowest level after a refit
+O_NREFIT, O_REFITK = 34, 35  # refits so far; samples in the last one's record
+O_RS = 36  # the refit in progress (N_RS slots: stage, item, ..., see RS_*)
+# the refit's stages (RS_STAGE): the normal equations' noise-noise first rows and columns, their diagonals, the
+# noise-reference and reference-reference blocks, each sensor's right-hand side and start, the conjugate-
+# gradient iterations, the solution's check, the weights' step, and the swap
+RF_IDLE, RF_NOISE, RF_DIAG, RF_REFS, RF_START, RF_CG, RF_CHECK, RF_JUMP, RF_SWAP = range(9)
+# the refit's progress (in ``os`` from O_RS; :func:`_refit` keeps it in an array of its own): stage, item within
+# the stage, conjugate-gradient iterations, the record's samples, the weights' step asked (1), the step found
+# (1), sensors solved
+RS_STAGE, RS_ITEM, RS_ITER, RS_K, RS_JUMP, RS_DW, RS_SOLVED = range(7)
+N_RS = 7
+N_OS = O_RS + N_RS
 # the refit: least squares over an identification's record needs at least this many samples per unknown,
 # and its conjugate gradients stop at this relative residual (or after so many iterations)
 REFIT_MIN_RATIO, REFIT_TOL, REFIT_MAX_ITER = 1.5, 1e-10, 400
 JUMP_RIDGE = 3e-2  # the weights' step: ridge relative to the mean diagonal of its normal equations
+# the refit's work per tick is counted in multiply-adds, those of products over the record's columns (strided
+# reads) twice: measured 1.4 ns each against 0.5-0.7 for the rows of the normal equations and the weights' step
+RECORD_COST = 2
 SHARE_MIN = 0.2  # the least share of the modelling error the modelling step takes as the noise's
 PROJ_TRIGGER = 0.3  # |E[f ŝv]| / E[ŝv²] above this: the model is wrong along its own direction (> -10 dB)
 # the same per actuator, |E[f ŝv_m]| / E[ŝv_m²]: higher, since one column's projection is the noisier, and a
@@ -1033,6 +1047,8 @@ def _online_model(cfg, ib, st, e, t):
         if osp[O_QUIET] > 0.0:
             osp[O_QUIET] -= 1.0
             osp[O_G2] = g2min
+        elif osp[O_RS + RS_STAGE] != RF_IDLE:  # a refit's record is complete and its solve running: no probe helps
+            osp[O_G2] = g2min
         else:
             osp[O_G2] += osp[O_GC] * (g2t - osp[O_G2])
         # the modelling step and the controller's own step follow the modelling error's excess alone: a large
@@ -1068,32 +1084,35 @@ def _online_model(cfg, ib, st, e, t):
         osp[O_CSC] += osp[O_GC] * ((0.0 if stop else 1.0) - osp[O_CSC])
         still = osp[O_CSC] < 0.05 and osp[O_HOLD] > osp[O_HOLDN]
         cap = ib[I_OWIN]
-        if cap > 0 and still:
+        rs = osp[O_RS : O_RS + N_RS]
+        solving = rs[RS_STAGE] != RF_IDLE  # the record is the solve's until it has swapped its model in
+        if cap > 0 and still and not solving:
             _keep_for_refit(st, e, t, M, L, R, Ls, cap, osp[O_STILL] == 0.0)
         if osp[O_STILL] != 0.0 and not still:
             # an identification ended: the model is held while the controller converges on it again (its
             # changing tones, not yet followed by the cancelling filter, would be learnt at the lines)
             osp[O_SETTLE] = osp[O_IDN]
-            if cap > 0:
-                if osp[O_NW] >= REFIT_MIN_RATIO * (M * Ls + R):
-                    jump = ib[I_OJUMP] != 0 and ib[I_FF] != FF_NONE and ib[I_FILT] != 0 and ib[I_NISO] == 0
-                    for m in range(M):
-                        if st.ah[m, A_ISO] != 0.0:
-                            jump = False  # the weights of an isolated actuator stay zero
-                    if _refit(st.ow, st.og, sp, hl, M, L, R, Ls, int(osp[O_NW]), st.w, jump):
-                        # the refit model is the best this record gives, and it is held while the controller
-                        # converges (O_SETTLE): the noise, useless meanwhile, drops to its lowest level for
-                        # that time unless an excess returns; the levels and floors fall meanwhile to what the
-                        # new model leaves, and the schedule then sets the noise from those
-                        osp[O_G2] = osp[O_G2MIN]
-                        osp[O_QUIET] = osp[O_IDN]
-                        osp[O_NREFIT] += 1.0
-                        osp[O_REFITK] = osp[O_NW]
-                        if jump:  # the tones the cancelling filter followed are gone: it starts again from none
-                            for l in range(L):
-                                for q in range(R):
-                                    for j in range(th):
-                                        hw[l, q, j] = 0.0
+            if cap > 0 and not solving and osp[O_NW] >= REFIT_MIN_RATIO * (M * Ls + R):
+                jump = ib[I_OJUMP] != 0 and ib[I_FF] != FF_NONE and ib[I_FILT] != 0 and ib[I_NISO] == 0
+                for m in range(M):
+                    if st.ah[m, A_ISO] != 0.0:
+                        jump = False  # the weights of an isolated actuator stay zero
+                rs[RS_STAGE], rs[RS_ITEM], rs[RS_ITER] = RF_NOISE, 0.0, 0.0
+                rs[RS_K], rs[RS_JUMP] = osp[O_NW], 1.0 if jump else 0.0
+        if rs[RS_STAGE] != RF_IDLE and _refit_slice(st.ow, st.og, sp, hl, M, L, R, Ls, st.w, rs, osp[O_RWORK]):
+            # the refit model is the best this record gives, and it is held while the controller converges
+            # (O_SETTLE): the noise, useless meanwhile, drops to its lowest level for that time unless an
+            # excess returns; the levels and floors fall meanwhile to what the new model leaves, and the
+            # schedule then sets the noise from those
+            osp[O_G2] = osp[O_G2MIN]
+            osp[O_QUIET] = osp[O_IDN]
+            osp[O_NREFIT] += 1.0
+            osp[O_REFITK] = rs[RS_K]
+            if rs[RS_JUMP] != 0.0:  # the tones the cancelling filter followed are gone: it starts again from none
+                for l in range(L):
+                    for q in range(R):
+                        for j in range(th):
+                            hw[l, q, j] = 0.0
         osp[O_STILL] = 1.0 if still else 0.0
         x = max(rhof - dead, 0.0) / (rhof + 1.0) if still else 0.0
         # (at least SHARE_MIN: the share is the model's own estimate, and a model far too small, zero at the
@@ -1104,7 +1123,9 @@ def _online_model(cfg, ib, st, e, t):
         # steps to get where it now gets in 0.2 s)
         share = max(min(1.0, osp[O_PSV] / osp[O_PF]) if osp[O_PF] > 0.0 else 0.0, SHARE_MIN)
         osp[O_MUS] = osp[O_MUMIN] * share + (osp[O_MUMAX] - osp[O_MUMIN]) * x
-        if osp[O_SETTLE] > 0.0 and not still:
+        if rs[RS_STAGE] != RF_IDLE:  # the refit's solve in progress: the model is held, the settling waits for it
+            osp[O_MUS] = 0.0
+        elif osp[O_SETTLE] > 0.0 and not still:
             osp[O_SETTLE] -= 1.0
             osp[O_MUS] = 0.0
     return True
@@ -1134,13 +1155,14 @@ def _keep_for_refit(st, e, t, M, L, R, Ls, cap, first):
 
 
 @_inline
-def _refit_products(G, og, base, L, n, sc):
-    """z_l = G p_l for every sensor l still iterating (``sc[2L + l]``), four sensors to a pass over G.
+def _refit_row(G, og, base, L, n, sc, a):
+    """Row ``a`` of z_l = G p_l for every sensor l still iterating (``sc[2L + l]``), four sensors to a pass.
 
-    Each product sums G[a, c] p_l[c] over c in order from 0.0, as a product of its own would, so every sensor's
-    iterates are the bits it gets alone; four independent sums per pass over a row keep the adder busy
-    (a single sum waits on each addition) and read G once for four sensors."""
+    Each entry sums G[a, c] p_l[c] over c in order from 0.0, as a product of its own would, so every sensor's
+    iterates are the bits it gets alone; four independent sums per pass over a row keep the adder busy (a
+    single sum waits on each addition) and read G once for four sensors.  Returns the multiply-adds done."""
     l = 0
+    done = 0
     while l < L:
         i0 = i1 = i2 = i3 = -1
         k = 0
@@ -1163,223 +1185,377 @@ def _refit_products(G, og, base, L, n, sc):
         i2 = i2 if k > 2 else i0
         i3 = i3 if k > 3 else i0
         p0, p1, p2, p3 = og[base + 4 * i0 + 2], og[base + 4 * i1 + 2], og[base + 4 * i2 + 2], og[base + 4 * i3 + 2]
-        z0, z1, z2, z3 = og[base + 4 * i0 + 3], og[base + 4 * i1 + 3], og[base + 4 * i2 + 3], og[base + 4 * i3 + 3]
-        for a in range(n):
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            s3 = 0.0
-            for c in range(n):
-                g = G[a, c]
-                s0 += g * p0[c]
-                s1 += g * p1[c]
-                s2 += g * p2[c]
-                s3 += g * p3[c]
-            z0[a] = s0
-            if k > 1:
-                z1[a] = s1
-            if k > 2:
-                z2[a] = s2
-            if k > 3:
-                z3[a] = s3
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        for c in range(n):
+            g = G[a, c]
+            s0 += g * p0[c]
+            s1 += g * p1[c]
+            s2 += g * p2[c]
+            s3 += g * p3[c]
+        og[base + 4 * i0 + 3, a] = s0
+        if k > 1:
+            og[base + 4 * i1 + 3, a] = s1
+        if k > 2:
+            og[base + 4 * i2 + 3, a] = s2
+        if k > 3:
+            og[base + 4 * i3 + 3, a] = s3
+        done += k * n
+    return done
+
+
+@_inline
+def _dots4(ow, r0, K, ca, sa, da, cb, sb, db, k):
+    """Up to four dot products over a record's K samples, side by side: the t-th (t < k) is
+    sum_s ow[r0 + s + sa + t da, ca] ow[r0 + s + sb + t db, cb], each summed over s in order from 0.0 (the bits
+    of a product of its own); four independent sums keep the adder busy where one waits on each addition.  A
+    missing member (t >= k) repeats the first: computed, not returned."""
+    a1 = sa + da if k > 1 else sa
+    a2 = sa + 2 * da if k > 2 else sa
+    a3 = sa + 3 * da if k > 3 else sa
+    b1 = sb + db if k > 1 else sb
+    b2 = sb + 2 * db if k > 2 else sb
+    b3 = sb + 3 * db if k > 3 else sb
+    s0 = s1 = s2 = s3 = 0.0
+    for s in range(K):
+        r = r0 + s
+        s0 += ow[r + sa, ca] * ow[r + sb, cb]
+        s1 += ow[r + a1, ca] * ow[r + b1, cb]
+        s2 += ow[r + a2, ca] * ow[r + b2, cb]
+        s3 += ow[r + a3, ca] * ow[r + b3, cb]
+    return s0, s1, s2, s3
 
 
 @_jit
-def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
-    """The least-squares path model of one identification's record, written into ``sp`` (L, M, Ls).
+def _refit_slice(ow, og, sp, hl, M, L, R, Ls, w, rs, budget):
+    """Advance the least-squares refit of one identification's record by about ``budget`` multiply-adds
+    (all of it when ``budget`` <= 0); True once it has swapped a refit model in.
 
-    Per sensor l, over the K recorded samples s: e_l(s) = sum_m sum_i h_lm(i) v_m(s - i) + sum_q c_lq r_q(s)
-    + interference.  The reference terms take up the tones at the referenced lines (the controller stood
-    still, so they are steady), jointly with the path: no cancelling filter, so no notch in what the noise
-    tells about the path at the lines; and no step size, so no model-length-over-step convergence time: the
-    model's error is what the interference leaves in K samples (variance ~ M Ls / K over the noise's
-    signal-to-interference ratio).  The normal equations (n = M Ls + R unknowns, shared by every sensor) are
-    built exactly from the record, the noise-noise blocks by the recursion along their diagonals
+    The refit: per sensor l, over the K recorded samples s: e_l(s) = sum_m sum_i h_lm(i) v_m(s - i) + sum_q c_lq
+    r_q(s) + interference.  The reference terms take up the tones at the referenced lines (the controller
+    stood still, so they are steady), jointly with the path: no cancelling filter, so no notch in what the
+    noise tells about the path at the lines; and no step size, so no model-length-over-step convergence
+    time: the model's error is what the interference leaves in K samples (variance ~ M Ls / K over the
+    noise's signal-to-interference ratio).  The normal equations (n = M Ls + R unknowns, shared by every
+    sensor) are built exactly from the record, the noise-noise blocks by the recursion along their diagonals
     G(i, j) = G(i - 1, j - 1) + v(-i) v'(-j) - v(K - i) v'(K - j), and solved by conjugate gradients with a
-    Jacobi preconditioner, warm-started from the present model.  A sensor isolated by health monitoring, or
-    a solution that is not finite, keeps its model.
+    Jacobi preconditioner, warm-started from the model as it was when the refit began; the sensors' run side
+    by side (:func:`_refit_row`).  A sensor isolated by health monitoring, or a solution that is not finite,
+    keeps its model.  With ``rs[RS_JUMP]`` and every sensor solved, the feedforward weights' step on the same
+    record follows (:func:`_jump_sample`, :func:`_jump_solve`).
 
-    With ``jump``, the feedforward weights are then solved on the same record (:func:`_jump`).  Returns
-    whether any sensor's model was refit.
-    """
+    A real controller runs such a solve as a background task beside its sample loop, and swaps the model in
+    when it is ready.  So does this: called once a tick, it does the work in items (a dot product over the
+    record, a row of the matrix product, one sample of the weights' step) until the tick's budget is spent,
+    and the new model and the weights' step take effect at the tick the last item ends.  That tick follows
+    from the work alone, never from the wall clock: runs stay deterministic, chunked equals one shot, and
+    every value is the bits of the refit done at once (``budget`` <= 0, the form the tests hold to numpy)."""
     n = M * Ls + R
+    K = int(rs[RS_K])
     G = og
     b0 = Ls - 1  # row of window sample 0
-    # noise-noise blocks: first row and first column by sums, the rest along the diagonals
-    for m in range(M):
-        for m2 in range(M):
-            for j in range(Ls):
-                acc = 0.0
-                for s in range(K):
-                    acc += ow[b0 + s, m] * ow[b0 + s - j, m2]
-                G[m * Ls, m2 * Ls + j] = acc
-            for i in range(1, Ls):
-                acc = 0.0
-                for s in range(K):
-                    acc += ow[b0 + s - i, m] * ow[b0 + s, m2]
-                G[m * Ls + i, m2 * Ls] = acc
-            for i in range(1, Ls):
-                for j in range(1, Ls):
-                    G[m * Ls + i, m2 * Ls + j] = (
-                        G[m * Ls + i - 1, m2 * Ls + j - 1]
-                        + ow[b0 - i, m] * ow[b0 - j, m2]
-                        - ow[b0 + K - i, m] * ow[b0 + K - j, m2]
-                    )
-    # noise-reference and reference-reference blocks
-    for q in range(R):
-        for m in range(M):
-            for i in range(Ls):
-                acc = 0.0
-                for s in range(K):
-                    acc += ow[b0 + s - i, m] * ow[b0 + s, M + L + q]
-                G[m * Ls + i, M * Ls + q] = acc
-                G[M * Ls + q, m * Ls + i] = acc
-        for q2 in range(R):
-            acc = 0.0
-            for s in range(K):
-                acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + L + q2]
-            G[M * Ls + q, M * Ls + q2] = acc
-    # the sensors' conjugate gradients run side by side (they share G): four vectors per sensor, then one row of
-    # per-sensor scalars, then the tones' row (the last, which _jump reads)
-    base = og.shape[0] - 4 * L - 2
-    sc = og[og.shape[0] - 2]  # [0, L): r.z; [L, 2L): |b|^2; [2L, 3L): iterating; [3L, 4L): set up
+    base = og.shape[0] - 4 * L - 2  # four vectors per sensor (x, r, p, z) from here
+    sc = og[og.shape[0] - 2]  # [0, L): r.z; [L, 2L): |b|^2; [2L, 3L): iterating, then solved; [3L, 4L): set up
     tones = og[og.shape[0] - 1]
-    for l in range(L):
-        sc[2 * L + l] = 0.0
-        sc[3 * L + l] = 0.0
-        if hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0:
-            continue
-        x, r, p, z = og[base + 4 * l], og[base + 4 * l + 1], og[base + 4 * l + 2], og[base + 4 * l + 3]
-        # right-hand side (into z), the warm start (the present model; the tones' terms from zero)
-        bb = 0.0
-        for m in range(M):
-            for i in range(Ls):
-                acc = 0.0
-                for s in range(K):
-                    acc += ow[b0 + s - i, m] * ow[b0 + s, M + l]
-                z[m * Ls + i] = acc
-                x[m * Ls + i] = sp[l, m, i]
-        for q in range(R):
-            acc = 0.0
-            for s in range(K):
-                acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + l]
-            z[M * Ls + q] = acc
-            x[M * Ls + q] = 0.0
-        for a in range(n):
-            bb += z[a] * z[a]
-        for a in range(n):  # r = b - G x
-            acc = 0.0
-            for c in range(n):
-                acc += G[a, c] * x[c]
-            r[a] = z[a] - acc
-        rz = 0.0
-        for a in range(n):
-            z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
-            p[a] = z[a]
-            rz += r[a] * z[a]
-        sc[l], sc[L + l], sc[2 * L + l], sc[3 * L + l] = rz, bb, 1.0, 1.0
-    for _ in range(REFIT_MAX_ITER):
-        going = False
-        for l in range(L):
-            if sc[2 * L + l] == 0.0:
-                continue
-            r = og[base + 4 * l + 1]
-            rr = 0.0
-            for a in range(n):
-                rr += r[a] * r[a]
-            if not rr > REFIT_TOL * REFIT_TOL * sc[L + l]:  # converged (or not finite: checked below)
+    nw = M * R
+    all_at_once = not budget > 0.0
+    spent = 0.0
+    st = int(rs[RS_STAGE])
+    it = int(rs[RS_ITEM])
+    while st != RF_IDLE and (all_at_once or spent < budget):
+        if st == RF_NOISE:  # the noise-noise blocks' first row (lags 0 .. Ls - 1) and column (1 .. Ls - 1), four a go
+            nr, nc = (Ls + 3) // 4, (Ls + 2) // 4
+            per = nr + nc
+            cnt = M * M * per
+            while it < cnt and (all_at_once or spent < budget):
+                pair, g = it // per, it % per
+                m, m2 = pair // M, pair % M
+                if g < nr:  # row: G[m Ls, m2 Ls + j] = sum_s v_m(s) v_m2(s - j)
+                    j0 = 4 * g
+                    k = min(4, Ls - j0)
+                    d = _dots4(ow, b0, K, m, 0, 0, m2, -j0, -1, k)
+                    for t in range(k):
+                        G[m * Ls, m2 * Ls + j0 + t] = d[t]
+                else:  # column: G[m Ls + i, m2 Ls] = sum_s v_m(s - i) v_m2(s)
+                    i0 = 1 + 4 * (g - nr)
+                    k = min(4, Ls - i0)
+                    d = _dots4(ow, b0, K, m, -i0, -1, m2, 0, 0, k)
+                    for t in range(k):
+                        G[m * Ls + i0 + t, m2 * Ls] = d[t]
+                it += 1
+                spent += RECORD_COST * k * K
+            if it == cnt:
+                st, it = RF_DIAG, 0
+        elif st == RF_DIAG:  # the rest of each noise-noise block along its diagonals
+            while it < M * M and (all_at_once or spent < budget):
+                m, m2 = it // M, it % M
+                for i in range(1, Ls):
+                    for j in range(1, Ls):
+                        G[m * Ls + i, m2 * Ls + j] = (
+                            G[m * Ls + i - 1, m2 * Ls + j - 1]
+                            + ow[b0 - i, m] * ow[b0 - j, m2]
+                            - ow[b0 + K - i, m] * ow[b0 + K - j, m2]
+                        )
+                it += 1
+                spent += Ls * Ls
+            if it == M * M:
+                st, it = RF_REFS, 0
+        elif st == RF_REFS:  # noise-reference blocks (four lags a go), then the reference-reference block
+            per = (Ls + 3) // 4
+            cnt = R * M * per + R * R
+            while it < cnt and (all_at_once or spent < budget):
+                if it < R * M * per:
+                    q, rest = it // (M * per), it % (M * per)
+                    m, i0 = rest // per, 4 * (rest % per)
+                    k = min(4, Ls - i0)
+                    d = _dots4(ow, b0, K, m, -i0, -1, M + L + q, 0, 0, k)
+                    for t in range(k):
+                        G[m * Ls + i0 + t, M * Ls + q] = d[t]
+                        G[M * Ls + q, m * Ls + i0 + t] = d[t]
+                    spent += RECORD_COST * k * K
+                else:
+                    q, q2 = (it - R * M * per) // R, (it - R * M * per) % R
+                    acc = 0.0
+                    for s in range(K):
+                        acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + L + q2]
+                    G[M * Ls + q, M * Ls + q2] = acc
+                    spent += RECORD_COST * K
+                it += 1
+            if it == cnt:
+                st, it = RF_START, 0
+        elif st == RF_START:  # per sensor: right-hand side (into z, four lags a go) and warm start, |b|^2,
+            # r = b - G x, z, p
+            nb = (Ls + 3) // 4
+            per = M * nb + R + n + 1
+            while it < L * per and (all_at_once or spent < budget):
+                l, a = it // per, it % per
+                x, r, p, z = og[base + 4 * l], og[base + 4 * l + 1], og[base + 4 * l + 2], og[base + 4 * l + 3]
+                if a == 0:
+                    sc[2 * L + l] = 0.0
+                    sc[3 * L + l] = 0.0
+                    if hl.shape[0] > 0 and hl[l, H_STATUS] != 0.0:  # isolated: keeps its model
+                        it = (l + 1) * per
+                        continue
+                if a < M * nb:
+                    m, i0 = a // nb, 4 * (a % nb)
+                    k = min(4, Ls - i0)
+                    d = _dots4(ow, b0, K, m, -i0, -1, M + l, 0, 0, k)
+                    for t in range(k):
+                        z[m * Ls + i0 + t] = d[t]
+                        x[m * Ls + i0 + t] = sp[l, m, i0 + t]
+                    spent += RECORD_COST * k * K
+                elif a < M * nb + R:
+                    q = a - M * nb
+                    acc = 0.0
+                    for s in range(K):
+                        acc += ow[b0 + s, M + L + q] * ow[b0 + s, M + l]
+                    z[M * Ls + q] = acc
+                    x[M * Ls + q] = 0.0
+                    spent += RECORD_COST * K
+                elif a < M * nb + R + n:
+                    row = a - M * nb - R
+                    if row == 0:
+                        bb = 0.0
+                        for c in range(n):
+                            bb += z[c] * z[c]
+                        sc[L + l] = bb
+                    acc = 0.0
+                    for c in range(n):
+                        acc += G[row, c] * x[c]
+                    r[row] = z[row] - acc
+                    spent += n
+                else:
+                    rz = 0.0
+                    for c in range(n):
+                        z[c] = r[c] / G[c, c] if G[c, c] > 0.0 else r[c]
+                        p[c] = z[c]
+                        rz += r[c] * z[c]
+                    sc[l] = rz
+                    sc[2 * L + l] = 1.0
+                    sc[3 * L + l] = 1.0
+                    spent += n
+                it += 1
+            if it == L * per:
+                st, it = RF_CG, 0
+        elif st == RF_CG:  # item 0: who still iterates; items 1 .. n: the product's rows; item n + 1: the step
+            while st == RF_CG and (all_at_once or spent < budget):
+                if it == 0:
+                    if rs[RS_ITER] >= REFIT_MAX_ITER:
+                        st = RF_CHECK
+                        break
+                    going = False
+                    for l in range(L):
+                        if sc[2 * L + l] == 0.0:
+                            continue
+                        r = og[base + 4 * l + 1]
+                        rr = 0.0
+                        for a in range(n):
+                            rr += r[a] * r[a]
+                        if not rr > REFIT_TOL * REFIT_TOL * sc[L + l]:  # converged (or not finite: checked below)
+                            sc[2 * L + l] = 0.0
+                        else:
+                            going = True
+                    spent += L * n
+                    if not going:
+                        st = RF_CHECK
+                        break
+                    it = 1
+                elif it <= n:
+                    spent += _refit_row(G, og, base, L, n, sc, it - 1)
+                    it += 1
+                else:
+                    for l in range(L):
+                        if sc[2 * L + l] == 0.0:
+                            continue
+                        x, r, p, z = og[base + 4 * l], og[base + 4 * l + 1], og[base + 4 * l + 2], og[base + 4 * l + 3]
+                        pq = 0.0
+                        for a in range(n):
+                            pq += p[a] * z[a]
+                        if not pq > 0.0:
+                            sc[2 * L + l] = 0.0
+                            continue
+                        rz = sc[l]
+                        alpha = rz / pq
+                        for a in range(n):
+                            x[a] += alpha * p[a]
+                            r[a] -= alpha * z[a]
+                        rz_new = 0.0
+                        for a in range(n):
+                            z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
+                            rz_new += r[a] * z[a]
+                        beta = rz_new / rz
+                        sc[l] = rz_new
+                        for a in range(n):
+                            p[a] = z[a] + beta * p[a]
+                        spent += 6 * n
+                    rs[RS_ITER] += 1.0
+                    it = 0
+            if st != RF_CG:
+                it = 0
+        elif st == RF_CHECK:  # which sensors' solutions are finite (sc[2L + l] now: solved); the tones' terms
+            solved = 0
+            for l in range(L):
                 sc[2 * L + l] = 0.0
-            else:
-                going = True
-        if not going:
-            break
-        _refit_products(G, og, base, L, n, sc)  # q = G p of every iterating sensor, kept in its z
-        for l in range(L):
-            if sc[2 * L + l] == 0.0:
-                continue
-            x, r, p, z = og[base + 4 * l], og[base + 4 * l + 1], og[base + 4 * l + 2], og[base + 4 * l + 3]
-            pq = 0.0
-            for a in range(n):
-                pq += p[a] * z[a]
-            if not pq > 0.0:
-                sc[2 * L + l] = 0.0
-                continue
-            rz = sc[l]
-            alpha = rz / pq
-            for a in range(n):
-                x[a] += alpha * p[a]
-                r[a] -= alpha * z[a]
-            rz_new = 0.0
-            for a in range(n):
-                z[a] = r[a] / G[a, a] if G[a, a] > 0.0 else r[a]
-                rz_new += r[a] * z[a]
-            beta = rz_new / rz
-            sc[l] = rz_new
-            for a in range(n):
-                p[a] = z[a] + beta * p[a]
-    solved = 0
-    for l in range(L):
-        if sc[3 * L + l] == 0.0:
-            continue
-        x = og[base + 4 * l]
-        ok = True
-        for a in range(M * Ls):
-            if not np.isfinite(x[a]):
-                ok = False
-        if ok:
-            solved += 1
-            for m in range(M):
-                for i in range(Ls):
-                    sp[l, m, i] = x[m * Ls + i]
-            for q in range(R):
-                tones[l * R + q] = x[M * Ls + q]
-    if jump and solved == L:
-        _jump(ow, og, sp, M, L, R, Ls, K, w)
-    return solved > 0
+                if sc[3 * L + l] == 0.0:
+                    continue
+                x = og[base + 4 * l]
+                ok = True
+                for a in range(M * Ls):
+                    if not np.isfinite(x[a]):
+                        ok = False
+                if ok:
+                    solved += 1
+                    sc[2 * L + l] = 1.0
+                    for q in range(R):
+                        tones[l * R + q] = x[M * Ls + q]
+            spent += L * n
+            rs[RS_SOLVED] = solved
+            rs[RS_DW] = 0.0
+            st = RF_JUMP if rs[RS_JUMP] != 0.0 and solved == L else RF_SWAP
+            it = 0
+        elif st == RF_JUMP:  # item 0: clear; items 1 .. K - Ls + 1: one sample each; the last: the solve
+            last = K - Ls + 2
+            while it <= last and (all_at_once or spent < budget):
+                if it == 0:
+                    for a in range(nw + 1):
+                        for c in range(nw):
+                            G[a, c] = 0.0
+                    spent += nw * nw
+                elif it < last:
+                    spent += _jump_sample(ow, og, base, M, L, R, Ls, Ls - 2 + it)
+                else:
+                    rs[RS_DW] = 1.0 if _jump_solve(og, nw) else 0.0
+                    spent += nw * nw * nw
+                it += 1
+            if it > last:
+                st, it = RF_SWAP, 0
+        else:  # RF_SWAP: the refit model and the weights' step take effect
+            for l in range(L):
+                if sc[2 * L + l] != 0.0:
+                    x = og[base + 4 * l]
+                    for m in range(M):
+                        for i in range(Ls):
+                            sp[l, m, i] = x[m * Ls + i]
+            if rs[RS_DW] != 0.0:
+                dw = og[nw + 1]
+                for m in range(M):
+                    for q in range(R):
+                        w[m, q, 0] += dw[m * R + q]
+            rs[RS_STAGE] = RF_IDLE
+            rs[RS_ITEM] = 0.0
+            return rs[RS_SOLVED] > 0.0
+    rs[RS_STAGE] = st
+    rs[RS_ITEM] = it
+    return False
 
 
-@_jit
-def _jump(ow, og, sp, M, L, R, Ls, K, w):
-    """The feedforward weights' least-squares step on an identification's record, through the refit model.
-
-    While the controller stood still the error held the tones sum_q c_lq r_q(s) (the refit's reference
-    terms, the last row of ``og``: the disturbance and the still controller's output through the path).  A change dw
-    of the weights' newest taps adds sum_mq dw_mq x_lmq(s) at sensor l, x_lmq = ŝ_lm * r_q the filtered
-    reference through the refit model.  The dw that minimises the recorded tones plus that change over the
-    record (ridge ``JUMP_RIDGE`` times the mean diagonal, which keeps the path's weak directions at
-    the lines from taking large weights) is added to the weights: one Gauss-Newton step, the controller
-    then adapts from there.  Skipped when its normal equations are not positive definite or it is not finite.
-    """
+@_inline
+def _jump_sample(ow, og, base, M, L, R, Ls, s):
+    """Sample ``s`` of the weights' step (:func:`_jump_solve`): the filtered reference x_lmq(s) through the
+    refit model (the solution rows of ``og``; four references a go, each summed over the taps in order),
+    added to the step's normal equations; returns the work."""
     G = og
     nw = M * R
     tones = og[og.shape[0] - 1]
     xs = og[nw + 1]  # x_lmq(s) of one sample, (L, M, R) flat
-    for a in range(nw + 1):
-        for c in range(nw):
-            G[a, c] = 0.0
-    b0 = Ls - 1
-    for s in range(Ls - 1, K):  # the filtered reference needs Ls samples of reference history
-        for l in range(L):
-            for m in range(M):
-                for q in range(R):
-                    acc = 0.0
-                    for i in range(Ls):
-                        acc += sp[l, m, i] * ow[b0 + s - i, M + L + q]
-                    xs[(l * M + m) * R + q] = acc
-        for l in range(L):
-            tl = 0.0
-            for q in range(R):
-                tl += tones[l * R + q] * ow[b0 + s, M + L + q]
-            for a in range(nw):
-                xa = xs[l * nw + a]
-                G[nw, a] += xa * tl
-                for c in range(a + 1):
-                    G[a, c] += xa * xs[l * nw + c]
+    r0 = Ls - 1 + s  # the record's row of sample s
+    c0 = M + L  # the references' first column
+    for l in range(L):
+        x = og[base + 4 * l]
+        for m in range(M):
+            for q0 in range(0, R, 4):
+                k = min(4, R - q0)
+                q1 = q0 + 1 if k > 1 else q0
+                q2 = q0 + 2 if k > 2 else q0
+                q3 = q0 + 3 if k > 3 else q0
+                a0 = a1 = a2 = a3 = 0.0
+                for i in range(Ls):
+                    h = x[m * Ls + i]
+                    a0 += h * ow[r0 - i, c0 + q0]
+                    a1 += h * ow[r0 - i, c0 + q1]
+                    a2 += h * ow[r0 - i, c0 + q2]
+                    a3 += h * ow[r0 - i, c0 + q3]
+                j = (l * M + m) * R + q0
+                xs[j] = a0
+                if k > 1:
+                    xs[j + 1] = a1
+                if k > 2:
+                    xs[j + 2] = a2
+                if k > 3:
+                    xs[j + 3] = a3
+    for l in range(L):
+        tl = 0.0
+        for q in range(R):
+            tl += tones[l * R + q] * ow[r0, c0 + q]
+        for a in range(nw):
+            xa = xs[l * nw + a]
+            G[nw, a] += xa * tl
+            for c in range(a + 1):
+                G[a, c] += xa * xs[l * nw + c]
+    return L * nw * Ls + L * nw * (nw + 1) // 2
+
+
+@_jit
+def _jump_solve(og, nw):
+    """The feedforward weights' least-squares step on an identification's record, through the refit model,
+    into row ``nw + 1`` of ``og``; False when it is not to be taken.
+
+    While the controller stood still the error held the tones sum_q c_lq r_q(s) (the refit's reference
+    terms, the last row of ``og``: the disturbance and the still controller's output through the path).  A
+    change dw of the weights' newest taps adds sum_mq dw_mq x_lmq(s) at sensor l, x_lmq = ŝ_lm * r_q the
+    filtered reference through the refit model.  The dw that minimises the recorded tones plus that change
+    over the record (ridge ``JUMP_RIDGE`` times the mean diagonal, which keeps the path's weak directions at
+    the lines from taking large weights) is added to the weights at the swap: one Gauss-Newton step, the
+    controller then adapts from there.  Not taken when its normal equations (summed by
+    :func:`_jump_sample`) are not positive definite or the step is not finite."""
+    G = og
     tr = 0.0
     for a in range(nw):
         tr += G[a, a]
     if not tr > 0.0:
-        return
+        return False
     ridge = JUMP_RIDGE * tr / nw
     # Cholesky of the lower triangle in place (A = C C'), then C C' dw = -g
     for a in range(nw):
@@ -1389,7 +1565,7 @@ def _jump(ow, og, sp, M, L, R, Ls, K, w):
         for k in range(j):
             d -= G[j, k] * G[j, k]
         if not d > 0.0:
-            return
+            return False
         d = np.sqrt(d)
         G[j, j] = d
         for i in range(j + 1, nw):
@@ -1410,10 +1586,19 @@ def _jump(ow, og, sp, M, L, R, Ls, K, w):
         dw[i] = acc / G[i, i]
     for i in range(nw):
         if not np.isfinite(dw[i]):
-            return
-    for m in range(M):
-        for q in range(R):
-            w[m, q, 0] += dw[m * R + q]
+            return False
+    return True
+
+
+def _refit(ow, og, sp, hl, M, L, R, Ls, K, w, jump):
+    """The whole refit of a record of ``K`` samples at once (:func:`_refit_slice` with no budget), for Python
+    callers: the model into ``sp`` (L, M, Ls), with ``jump`` the weights' step into ``w``; whether any
+    sensor's model was refit."""
+    rs = np.zeros(N_RS)
+    rs[RS_STAGE] = RF_NOISE
+    rs[RS_K] = K
+    rs[RS_JUMP] = 1.0 if jump else 0.0
+    return _refit_slice(ow, og, sp, hl, M, L, R, Ls, w, rs, 0.0)
 
 
 @_jit
@@ -1426,6 +1611,8 @@ def _adapt_control(cfg, ib, st, e, t):
         mu, alpha = par[P_MU], par[P_ALPHA]
         if ib[I_ONL] == ONL_CLEANED and ib[I_OACT] != 0:  # slowed while the online model is measurably wrong
             mu *= st.os[O_CSC]
+            if st.os[O_RS + RS_STAGE] != RF_IDLE:  # a refit's solve in progress: no steps through the old model
+                mu = 0.0
         keep = 1.0 - mu * par[P_LEAK]
         wmax = 0.0
         iso = st.ah  # (0, 0) without online identification

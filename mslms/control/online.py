@@ -102,6 +102,14 @@ class OnlinePath:
         With ``refit``: then also solve the feedforward weights of a filtered-x controller on the same record
         (one least-squares step through the refit model towards cancelling the tones the record holds),
         instead of leaving the controller to converge from where it stood.
+    refit_work : int
+        With ``refit``: the solve's work per control tick, in multiply-adds.  A real controller solves beside
+        its sample loop and swaps the model in when it is ready; so does the kernel, spreading the solve over
+        the ticks after the identification (a record of 4 x 512 taps and 4653 samples is about 1.6e9
+        multiply-adds, products over the record's columns counted twice: 0.31 s at 10 kHz with 5e5 a tick,
+        ~0.3 ms of this project's machine a tick).  The controller stands still meanwhile.  The swap tick
+        follows from the work alone, never from the wall clock, and the solution is the same bits at any
+        budget.  0: all of it in the tick the identification ends (the loop stalls for the solve).
     seed : int
         Seed of the noise (counter based: the same seed, the same noise, chunked or not).
     """
@@ -125,6 +133,7 @@ class OnlinePath:
     identify_samples: int = 10000
     refit: bool = False
     refit_weights: bool = False
+    refit_work: int = 0
     seed: int = 0
 
     def __post_init__(self):
@@ -149,6 +158,7 @@ class OnlinePath:
         check_int("online.seed", self.seed, low=0)
         if not isinstance(self.refit, bool):
             raise ValueError(f"online.refit must be true or false, got {self.refit!r}")
+        check_int("online.refit_work", self.refit_work, low=0)
         if not isinstance(self.refit_weights, bool):
             raise ValueError(f"online.refit_weights must be true or false, got {self.refit_weights!r}")
         if self.refit_weights and not self.refit:
@@ -184,6 +194,7 @@ class OnlinePath:
             HOLDN=float(self.holdoff_samples),
             EPS=10.0 ** (self.model_floor_db / 10.0),
             IDN=float(self.identify_samples),
+            RWORK=float(self.refit_work),
         )
 
 

@@ -190,6 +190,9 @@ class ControllerSection:
     online_model_floor_db: float = -13.0
     online_refit: bool = False
     online_refit_weights: bool = False
+    # the refit's work per control tick (multiply-adds): the solve runs beside the loop, as on a real controller,
+    # and its model takes effect at the tick the work ends (0: at once, the loop stalls for the solve)
+    online_refit_work: int = 500_000
     online_refresh_s: float = 0.25
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0

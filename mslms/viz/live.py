@@ -18,6 +18,8 @@ same way; the thread keeps running.  After each chunk a :class:`Snapshot` (immut
 published for the drawing thread (:meth:`LiveSim.snapshot`).  With online path identification it also does
 what a run does between its blocks: the actuator supervisor every ``SNAPSHOT_S`` (an actuator whose path is
 gone is isolated, one that comes back taken back) and the model-based redesign every ``online_refresh_s``.
+The scene's plant changes (``[changes.NAME]``) are made at their ``at_s``, counted from the start of the live
+run, at the first chunk boundary from then, to the plant and its shadow alike.
 """
 
 from __future__ import annotations
@@ -213,6 +215,10 @@ class LiveSim:
         self.message = ""
         self._ticks = 0
         self._chunks = 0
+        # the scene's plant changes, each made once at the first chunk boundary at or after its at_s (counted
+        # from the start of the live run) to both plants: the shadow stays the current plant's baseline
+        self._changes = [(round(c.at_s * self.control_hz), c) for c in scene.changes]
+        self._changed: set[str] = set()
         self._since_check = self._since_refresh = 0  # control ticks since the supervisor, the redesign ran
         self._rtf = 0.0
         self._capacity = 0.0
@@ -418,10 +424,27 @@ class LiveSim:
         for r in (self._err, self._err_off, self._mon, self._mon_off, self._drv):
             r.clear()
         self._ticks = 0
-        self.message = "reset"
+        self.message = "reset" + (" (the plant changes made stay made)" if self._changed else "")
 
     # ---- simulation ----------------------------------------------------------------------------------
+    def _make_changes(self) -> None:
+        for k, c in self._changes:
+            if c.name in self._changed or self._ticks < k:
+                continue
+            for plant, loop in ((self.plant, self.loop), (getattr(self, "shadow_plant", None), self.shadow)):
+                if loop is not None:
+                    plant.apply_change(c.what, c.target, c.scale)
+                    loop.refresh_model()
+            self._changed.add(c.name)
+            self.message = f"plant change {c.name}: {c.what} of {c.target or 'all'} x{c.scale:g} at {self.t_s:.2f} s"
+
+    @property
+    def t_s(self) -> float:
+        """Simulated seconds since the live run started (or was reset)."""
+        return self._ticks / self.control_hz
+
     def _chunk(self) -> None:
+        self._make_changes()
         n, div = self.chunk_ticks, self.div
         block = self.gen.next(n * div)
         exc = self.testbed.excitation_input(self.plant, block.force_n)
