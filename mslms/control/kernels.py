@@ -526,14 +526,32 @@ def _lines_feedback(st, L, M, n):
             v = 0.0
         for j in range(k2):
             xf[l, j] = xo[l, j] + kg[j] * v
-    for m in range(M):
-        acc = 0.0
+    for m0 in range(0, M, 4):  # four actuators' sums side by side (each in its own order: the same bits)
+        k = min(4, M - m0)
+        m1 = m0 + 1 if k > 1 else m0
+        m2 = m0 + 2 if k > 2 else m0
+        m3 = m0 + 3 if k > 3 else m0
+        a0 = a1 = a2 = a3 = 0.0
         for c in range(n):
-            acc += Kx[m, c] * X[c]
+            x = X[c]
+            a0 += Kx[m0, c] * x
+            a1 += Kx[m1, c] * x
+            a2 += Kx[m2, c] * x
+            a3 += Kx[m3, c] * x
         for l in range(L):
             for j in range(k2):
-                acc += Kdx[m, l, j] * xf[l, j]
-        yfb[m] = -acc
+                x = xf[l, j]
+                a0 += Kdx[m0, l, j] * x
+                a1 += Kdx[m1, l, j] * x
+                a2 += Kdx[m2, l, j] * x
+                a3 += Kdx[m3, l, j] * x
+        yfb[m0] = -a0
+        if k > 1:
+            yfb[m1] = -a1
+        if k > 2:
+            yfb[m2] = -a2
+        if k > 3:
+            yfb[m3] = -a3
     for l in range(L):  # the 2x2 rotation of each line
         for k in range(k2 // 2):
             c, s = ocs[k, 0], ocs[k, 1]
@@ -550,13 +568,31 @@ def _lines_model_step(st, L, M, n, nae):
     are shifts (U enters input slot 0), so a step costs L (n + M) multiply-adds instead of n (n + M).
     """
     U, A, B, X, yh = st.U, st.A, st.B, st.E, st.dh
-    for l in range(L):
-        acc = 0.0
+    for l0 in range(0, L, 4):  # four sensors' sums side by side (each in its own order: the same bits)
+        k = min(4, L - l0)
+        l1 = l0 + 1 if k > 1 else l0
+        l2 = l0 + 2 if k > 2 else l0
+        l3 = l0 + 3 if k > 3 else l0
+        a0 = a1 = a2 = a3 = 0.0
         for c in range(n):
-            acc += A[l, c] * X[c]
+            x = X[c]
+            a0 += A[l0, c] * x
+            a1 += A[l1, c] * x
+            a2 += A[l2, c] * x
+            a3 += A[l3, c] * x
         for c in range(M):
-            acc += B[l, c] * U[c]
-        yh[l] = acc
+            u = U[c]
+            a0 += B[l0, c] * u
+            a1 += B[l1, c] * u
+            a2 += B[l2, c] * u
+            a3 += B[l3, c] * u
+        yh[l0] = a0
+        if k > 1:
+            yh[l1] = a1
+        if k > 2:
+            yh[l2] = a2
+        if k > 3:
+            yh[l3] = a3
     _shift_error_state(X, U, L, M, nae)
     for c in range(L):
         X[c] = yh[c]

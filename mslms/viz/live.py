@@ -588,7 +588,11 @@ class LiveSim:
                 parts.append(f"{name} isolated ({h['reason']})")
         st = self.ctrl.online_status() if self.ctrl is not None and self.ctrl.online.on else None
         if st is not None and st["active"]:
-            parts.append(f"online path identification: noise {st['noise_v']:.3g} V, excess {st['excess']:.2g}")
+            parts.append(
+                f"online path identification: noise {st['noise_v']:.3g} V, excess {st['excess']:.2g}"
+                + (", least-squares refit running beside the loop" if st["refit_running"] else "")
+                + (f", {st['refits']} refit{'s' if st['refits'] != 1 else ''}" if st["refits"] else "")
+            )
         return "; ".join(parts)
 
     def _attenuation(self, x, xo, lines, fs) -> np.ndarray:
