@@ -486,16 +486,17 @@ def test_browser_renders_scene_and_gui(tmp_path, scene, ident):
             h.source.command("paused", True)
             page.wait_for_timeout(1000)
             shot = tmp_path / "viewer.png"
-            page.screenshot(path=str(shot), timeout=120_000)
-            canvas_png = page.locator("canvas").first.screenshot(timeout=120_000)
+            page.screenshot(path=str(shot), timeout=120_000)  # one screenshot (each takes most of a minute here)
+            box = page.locator("canvas").first.bounding_box()
             body = page.inner_text("body")
         finally:
             browser.close()
-    from io import BytesIO
-
     from PIL import Image
 
-    img = np.asarray(Image.open(BytesIO(canvas_png)).convert("RGB"), float)
+    x0, y0 = round(box["x"]), round(box["y"])
+    img = np.asarray(Image.open(shot).convert("RGB"), float)[
+        y0 : y0 + round(box["height"]), x0 : x0 + round(box["width"])
+    ]
     assert img.shape[0] > 100 and img.shape[1] > 100
     assert img.std(axis=(0, 1)).max() > 5.0, "canvas is blank"
     assert "controller" in body and "exaggeration" in body and "shaft speed" in body
