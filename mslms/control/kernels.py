@@ -506,6 +506,14 @@ def predict_horizon(kind, pc, px, d, mu, delta):
     _predict(kind, pc, px, d, mu, delta)
 
 
+@_inline
+def _four(i0, count):
+    """A group of up to four indices from ``i0`` (of ``count``): its size k and the other three, a missing
+    member repeating ``i0`` (computed, not written, by the side-by-side sums that use it)."""
+    k = min(4, count - i0)
+    return k, i0 + 1 if k > 1 else i0, i0 + 2 if k > 2 else i0, i0 + 3 if k > 3 else i0
+
+
 @_jit
 def _lines_feedback(st, L, M, n):
     """Output-disturbance MPSMC, feedback part (``predictor = "lines"``), into ``yfb`` (M,).
@@ -527,10 +535,7 @@ def _lines_feedback(st, L, M, n):
         for j in range(k2):
             xf[l, j] = xo[l, j] + kg[j] * v
     for m0 in range(0, M, 4):  # four actuators' sums side by side (each in its own order: the same bits)
-        k = min(4, M - m0)
-        m1 = m0 + 1 if k > 1 else m0
-        m2 = m0 + 2 if k > 2 else m0
-        m3 = m0 + 3 if k > 3 else m0
+        k, m1, m2, m3 = _four(m0, M)
         a0 = a1 = a2 = a3 = 0.0
         for c in range(n):
             x = X[c]
@@ -569,10 +574,7 @@ def _lines_model_step(st, L, M, n, nae):
     """
     U, A, B, X, yh = st.U, st.A, st.B, st.E, st.dh
     for l0 in range(0, L, 4):  # four sensors' sums side by side (each in its own order: the same bits)
-        k = min(4, L - l0)
-        l1 = l0 + 1 if k > 1 else l0
-        l2 = l0 + 2 if k > 2 else l0
-        l3 = l0 + 3 if k > 3 else l0
+        k, l1, l2, l3 = _four(l0, L)
         a0 = a1 = a2 = a3 = 0.0
         for c in range(n):
             x = X[c]
@@ -1542,10 +1544,7 @@ def _jump_sample(ow, og, base, M, L, R, Ls, s):
         x = og[base + 4 * l]
         for m in range(M):
             for q0 in range(0, R, 4):
-                k = min(4, R - q0)
-                q1 = q0 + 1 if k > 1 else q0
-                q2 = q0 + 2 if k > 2 else q0
-                q3 = q0 + 3 if k > 3 else q0
+                k, q1, q2, q3 = _four(q0, R)
                 a0 = a1 = a2 = a3 = 0.0
                 for i in range(Ls):
                     h = x[m * Ls + i]
