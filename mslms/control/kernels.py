@@ -99,8 +99,9 @@ State = namedtuple(
         "os",  # online identification settings and state (N_OS,)
         "ah",  # actuator health, one row per actuator (M, N_AH), online identification only
         "ow",  # the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
-        # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then its conjugate-
-        # gradient vectors and the tones (the last 5 rows): (max(n, M R + 2) + 5, max(n, L M R))
+        # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then four conjugate-
+        # gradient vectors per sensor, a row of per-sensor scalars and the tones' row:
+        # (max(n, M R + 2) + 4 L + 2, max(n, L M R, 4 L))
         "og",
         # the filtered reference from the path model's complex gain at each reference pair's frequency
         # (``reference_filter = "phasor"``, :func:`_phasor_reference`): per pair and path G(w0), G'(w0) as

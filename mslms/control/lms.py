@@ -19,6 +19,9 @@ from . import kernels as K
 from .base import Controller, Params, pfield
 from .registry import register
 
+#: the forms of a filtered reference (``reference_filter``): the path model's FIR, or its complex gain
+REFERENCE_FILTERS = ("fir", "phasor")
+
 
 @dataclass(frozen=True, kw_only=True)
 class LMSParams(Params):
@@ -29,7 +32,7 @@ class LMSParams(Params):
     leakage: float = pfield(0.0, low=0.0, doc="leakage gamma: w <- (1 - mu gamma) w - ...")
     reference_filter: str = pfield(
         "fir",
-        choices=("fir", "phasor"),
+        choices=REFERENCE_FILTERS,
         doc="how a filtered reference is formed: 'fir' (the path model's FIR over the reference history, any "
         "reference) or 'phasor' (the model's complex gain at each sine/cosine pair's frequency: exact for a "
         "steady tone, needs reference pairs and a fixed model)",

@@ -30,7 +30,7 @@ from ..control import kernels as K
 # numba's cache of :func:`run_ticks` is keyed on this file only, not on the controller kernels it compiles in:
 # the digest of mslms/control/kernels.py is written here so that a change there changes this file too
 # (tests/test_compiled_loop.py fails until it is updated), and the stale compiled loop is never loaded
-KERNELS_DIGEST = "a992ef3fa9f443ad"
+KERNELS_DIGEST = "8a4c4474601dcc1e"
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
 # fault kinds (mslms.testbed.faults): what the controller's sample becomes, what the stack receives

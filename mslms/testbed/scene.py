@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control.lms import REFERENCE_FILTERS
 from ..control.online import SCHEMES, OnlinePath
 from ..signals.gearmesh import mesh_orders
 from .resources import find_model, find_scene, shipped_scenes
@@ -205,8 +206,8 @@ class ControllerSection:
             err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
         if self.online_path not in SCHEMES:
             err("online_path", self.online_path, " or ".join(SCHEMES))
-        if self.reference_filter not in ("fir", "phasor"):
-            err("reference_filter", self.reference_filter, "'fir' or 'phasor'")
+        if self.reference_filter not in REFERENCE_FILTERS:
+            err("reference_filter", self.reference_filter, " or ".join(map(repr, REFERENCE_FILTERS)))
         if self.reference_filter == "phasor" and self.online_path != "off":
             err(
                 "reference_filter",

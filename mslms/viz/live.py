@@ -25,6 +25,7 @@ run, at the first chunk boundary from then, to the plant and its shadow alike.
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 import traceback
@@ -217,7 +218,7 @@ class LiveSim:
         self._chunks = 0
         # the scene's plant changes, each made once at the first chunk boundary at or after its at_s (counted
         # from the start of the live run) to both plants: the shadow stays the current plant's baseline
-        self._changes = [(round(c.at_s * self.control_hz), c) for c in scene.changes]
+        self._changes = self.testbed._change_ticks(self.plant, self.control_hz, sys.maxsize)  # a run's rule
         self._changed: set[str] = set()
         self._since_check = self._since_refresh = 0  # control ticks since the supervisor, the redesign ran
         self._rtf = 0.0
@@ -412,9 +413,7 @@ class LiveSim:
             self.ctrl.arm_watchdog(ms)
 
     def _reset(self) -> None:
-        for plant, loop in ((self.plant, self.loop), (getattr(self, "shadow_plant", None), self.shadow)):
-            if loop is None:
-                continue
+        for plant, loop in self._plants():
             plant.set_state(plant.settled_state)
             plant.data.ctrl[:] = 0.0
             loop.reset()
@@ -427,14 +426,19 @@ class LiveSim:
         self.message = "reset" + (" (the plant changes made stay made)" if self._changed else "")
 
     # ---- simulation ----------------------------------------------------------------------------------
+    def _plants(self):
+        """(plant, loop) of the controlled plant and, when there is one, of its shadow."""
+        yield self.plant, self.loop
+        if self.shadow is not None:
+            yield self.shadow_plant, self.shadow
+
     def _make_changes(self) -> None:
         for k, c in self._changes:
             if c.name in self._changed or self._ticks < k:
                 continue
-            for plant, loop in ((self.plant, self.loop), (getattr(self, "shadow_plant", None), self.shadow)):
-                if loop is not None:
-                    plant.apply_change(c.what, c.target, c.scale)
-                    loop.refresh_model()
+            for plant, loop in self._plants():
+                plant.apply_change(c.what, c.target, c.scale)
+                loop.refresh_model()
             self._changed.add(c.name)
             self.message = f"plant change {c.name}: {c.what} of {c.target or 'all'} x{c.scale:g} at {self.t_s:.2f} s"
 
@@ -534,7 +538,7 @@ class LiveSim:
         f, now_db, off_db, _, atten = self._spectra
         div = None if self.ctrl is None else self.ctrl.divergence
         snap = Snapshot(
-            t_s=self._ticks / fs,
+            t_s=self.t_s,
             xpos=d.xpos.copy(),
             xquat=d.xquat.copy(),
             tendon_points=[d.site_xpos[list(s)].copy() for s in self.tendon_sites],
