@@ -84,8 +84,7 @@ def _held_model_projection(factors, seed=5):
     blk = Block(c, plant)
     r, d = signals(60_000, 0.0)
     blk.run(r, d)
-    ah = c._section(K.S_AH).reshape(M, K.N_AH)
-    measured = ah[:, K.A_FS] / ah[:, K.A_SS]
+    measured = c.kernel.actuator_projection()
     expect = np.sum((plant - s0) * s0, axis=(0, 2)) / np.sum(s0 * s0, axis=(0, 2))
     return measured, expect
 
@@ -140,13 +139,13 @@ def test_a_dead_actuator_is_isolated_probed_and_taken_back():
     assert np.any(y[k_back + 5000 - 40_000 :, 1] != c.online_status()["noise_v"] * probe)  # controlled again
     c.reset()
     assert not any(h["isolated"] for h in c.actuator_health())
-    assert np.all(c._section(K.S_AH) == 0.0)
+    assert np.all(c.kernel.section("ah") == 0.0)
 
 
 def test_the_controller_stops_when_every_actuator_is_isolated():
     s = true_path(3)
     c = build("cleaned", s.copy(), cmu=1e-3)
-    sp = c._section(K.S_SP).reshape(s.shape)
+    sp = c.kernel.section("sp").reshape(s.shape)
     sp[:, 0] = 0.0
     assert c.supervise_actuators() == [(0, "isolate")] and not c.diverged  # one left: go on with it
     sp[:, 1] = 0.0
@@ -162,7 +161,7 @@ def test_supervision_needs_online_identification_and_stops_when_paused():
     off = build("off", s.copy(), cmu=1e-3)
     assert off.supervise_actuators() == [] and off.actuator_health() == []
     c = build("cleaned", s.copy(), cmu=1e-3)
-    c._section(K.S_SP).reshape(s.shape)[:, 0] = 0.0  # a model that says actuator 0 is gone ...
+    c.kernel.section("sp").reshape(s.shape)[:, 0] = 0.0  # a model that says actuator 0 is gone ...
     c.set_online_active(False)
     assert c.supervise_actuators() == []  # ... is not acted on while identification is paused
     c.set_online_active(True)

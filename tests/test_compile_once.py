@@ -47,8 +47,10 @@ except Exception as exc:  # a tuning unfit for so short a run is not what this c
     print("run:", exc)
 short = [("sim.settle_s", 0.01), ("sim.off_s", 0.07), ("sim.on_s", 0.07), ("identification.duration_s", 0.2)]
 Testbed(load_scene("gearbox_mesh", short).with_controller("mpsm-lms")).run(progress=False)
+import importlib, pkgutil
+mods = [importlib.import_module(f"{kernels.__name__}.{m.name}") for m in pkgutil.iter_modules(kernels.__path__)]
 out = {}
-for mod in (kernels, paths, loop_kernel):
+for mod in (*mods, paths, loop_kernel):
     for name, obj in vars(mod).items():
         if isinstance(obj, Dispatcher) and obj.signatures:
             out[f"{mod.__name__}.{name}"] = [str(s) for s in obj.signatures]
@@ -62,6 +64,8 @@ def test_every_kernel_compiles_for_one_signature():
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stdout.splitlines() if x.startswith("SIGNATURES "))
     sigs = json.loads(line.removeprefix("SIGNATURES "))
-    assert "mslms.control.kernels.run_block" in sigs and "mslms.testbed.loop_kernel.run_ticks" in sigs
+    # every module of the kernel package is walked: its entry points and the per-sample bodies they call
+    assert "mslms.control.kernels.blocks.run_block" in sigs and "mslms.control.kernels.tick._output" in sigs
+    assert "mslms.testbed.loop_kernel.run_ticks" in sigs
     many = {k: v for k, v in sigs.items() if len(v) > 1}
     assert not many, f"kernels compiled for more than one signature: {many}"

@@ -209,14 +209,38 @@ def test_compiled_equals_python_without_antialias_filter(name, divider):
     _assert_same(_runs(tb, name, "python")[0], _runs(tb, name, "compiled")[0])
 
 
-def test_the_compiled_loop_is_recompiled_when_the_controller_kernels_change():
-    """numba caches run_ticks by its own file: the kernels' digest in that file must be the current one."""
-    import hashlib
+def test_the_compiled_code_is_recompiled_when_any_kernel_module_changes():
+    """numba caches a compiled function by its own file: every module that compiles code of the kernel package
+    in carries the package's digest, which must be the current one."""
+    from mslms.control.kernels import digest
 
-    from mslms.testbed import loop_kernel
-
-    src = (REPO / "mslms" / "control" / "kernels.py").read_bytes()
-    assert hashlib.sha256(src).hexdigest()[:16] == loop_kernel.KERNELS_DIGEST, (
-        "mslms/control/kernels.py changed: set KERNELS_DIGEST in mslms/testbed/loop_kernel.py to "
-        f"{hashlib.sha256(src).hexdigest()[:16]!r} (else a stale compiled loop is loaded from numba's cache)"
+    carriers = {p.name for p in digest.carriers()}
+    # every module of the package with compiled code, and the closed loop
+    assert {"tick.py", "blocks.py", "siso.py", "online_id.py", "refit.py", "layout.py", "loop_kernel.py"} <= carriers
+    assert not digest.stale(), (
+        f"stale kernels digest in {[str(p) for p in digest.stale()]}: run python -m mslms.control.kernels.digest "
+        "--write (else numba loads stale compiled code from its cache)"
     )
+
+
+def test_the_digest_changes_with_any_module(tmp_path, monkeypatch):
+    """An edit to one module changes the package's digest (not only the module's own), and writing it updates
+    every carrier; the digest does not depend on the digest lines themselves."""
+    import shutil
+
+    from mslms.control.kernels import digest
+
+    pkg = tmp_path / "kernels"
+    shutil.copytree(digest.PACKAGE, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    consumer = tmp_path / "loop_kernel.py"
+    shutil.copy(digest.CONSUMERS[0], consumer)
+    monkeypatch.setattr(digest, "PACKAGE", pkg)
+    monkeypatch.setattr(digest, "CONSUMERS", (consumer,))
+    before = digest.package_digest()
+    assert not digest.stale()
+    (pkg / "smc.py").write_text((pkg / "smc.py").read_text() + "\n# an edit\n")
+    assert digest.package_digest() != before
+    assert {p.name for p in digest.stale()} == {p.name for p in digest.carriers()}
+    written = digest.write()
+    assert consumer in written and not digest.stale()
+    assert digest.package_digest() != before

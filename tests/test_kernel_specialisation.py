@@ -67,14 +67,19 @@ def _block(fn, c, r, d, fir, record_every=1, cuts=None):
         first = (-k0) % record_every
         n_rec = 0 if first >= b - a else (b - a - 1 - first) // record_every + 1
         y, e = np.zeros((b - a, 1)), np.zeros((b - a, 1))
-        w = np.zeros((n_rec, c._section(K.S_W).size))
-        got = fn(c._ib, c._fb, r[a:b], d[a:b], fir, yh, y, e, w, record_every, k0)
+        w = np.zeros((n_rec, c.kernel.section("w").size))
+        got = fn(c.kernel.ib, c.kernel.fb, r[a:b], d[a:b], fir, yh, y, e, w, record_every, k0)
         assert got == n_rec
         ys.append(y)
         es.append(e)
         ws.append(w)
     return dict(
-        y=np.concatenate(ys), e=np.concatenate(es), w=np.concatenate(ws), fb=c._fb.copy(), ib=c._ib.copy(), yh=yh
+        y=np.concatenate(ys),
+        e=np.concatenate(es),
+        w=np.concatenate(ws),
+        fb=c.kernel.fb.copy(),
+        ib=c.kernel.ib.copy(),
+        yh=yh,
     )
 
 
@@ -109,7 +114,7 @@ def test_specialised_loop_equals_general(rule, taps, leakage, limit, path):
 
     c = make()
     plain_lms = rule == "lms" and leakage == 0.0 and limit is None
-    assert K.block_loop(c._ib, c._fb) == (K.LOOP_SISO_LMS if plain_lms else K.LOOP_SISO)
+    assert K.block_loop(c.kernel.ib, c.kernel.fb) == (K.LOOP_SISO_LMS if plain_lms else K.LOOP_SISO)
     fast, out = _both(make, r, d, fir, record_every=3, cuts=[0, 1, 2, 57, 250, 251, N])
     assert not fast.diverged, fast.divergence
     assert fast.n_samples == N
@@ -133,7 +138,7 @@ def test_general_loop_equals_streaming(rule):
         s.adapt(e[k])
     assert y.tobytes() == out["y"].tobytes()
     assert e.tobytes() == out["e"].tobytes()
-    assert s._fb.tobytes() == out["fb"].tobytes()
+    assert s.kernel.fb.tobytes() == out["fb"].tobytes()
 
 
 def test_other_controllers_take_the_general_loop():
@@ -145,7 +150,7 @@ def test_other_controllers_take_the_general_loop():
         mc.make_controller("lms", 2, 1, 1),
         mc.make_controller("lms", 1, 2, 2),
     ):
-        assert K.block_loop(c._ib, c._fb) == K.LOOP_GENERAL, c
+        assert K.block_loop(c.kernel.ib, c.kernel.fb) == K.LOOP_GENERAL, c
 
 
 def test_run_signal_takes_the_specialised_loop_with_its_bits():
@@ -211,3 +216,35 @@ def test_divergence_on_the_specialised_loop(mode, why, k):
     assert np.all(out["y"][after:] == 0.0)  # stopped: zero drive from then on, the path still runs
     if rule != "fxlms":
         assert np.array_equal(out["e"][after:], d[after:] + 0.0)
+
+
+# ---- the rules the package declares, not a hand-written list ----------------------------------------------
+@pytest.mark.parametrize("rule", [r for r in K.FeedforwardRule if r != K.FeedforwardRule.NONE], ids=lambda r: r.name)
+def test_every_feedforward_rule_is_specialised_and_tested_here(rule):
+    """A rule the SISO loop does not know would silently run as another there: each rule the package declares
+    is in SISO_RULES (the loop's explicit branches) and this file's RULES exercise it."""
+    from mslms.control.kernels.feedforward import SISO_RULES
+
+    assert rule in SISO_RULES
+    tested = {mc.CONTROLLERS[name.removesuffix("-filtered")].ff_rule for name in RULES}
+    assert rule in tested
+
+
+@pytest.mark.parametrize("name", sorted(mc.CONTROLLERS))
+def test_every_registered_controller_takes_a_loop_that_gives_the_general_bits(name):
+    """Every registered controller, SISO: the loop run_block picks is the SISO one exactly when its rule is in
+    SISO_RULES and it has no feedback, and it gives the general loop's bits."""
+    from mslms.control.kernels.feedforward import SISO_RULES
+
+    cls = mc.CONTROLLERS[name]
+    path = mc.ControlPath.from_fir(np.array(PATHS["fir"])[None, None, :])
+    kw = {"horizon": 3} if "horizon" in {f.name for f in __import__("dataclasses").fields(cls.Params)} else {}
+
+    def make():
+        return mc.make_controller(name, 1, 1, 1, path=path, **kw)
+
+    c = make()
+    siso = cls.ff_rule in SISO_RULES and cls.fb_law == K.FeedbackLaw.NONE
+    assert (K.block_loop(c.kernel.ib, c.kernel.fb) != K.LOOP_GENERAL) == siso
+    r, d = _signals(120, seed=5)
+    _both(make, r, d, np.array(PATHS["fir"])[None, None, :], cuts=[0, 40, 120])

@@ -98,8 +98,7 @@ def test_state_space_reproduces_fixed_predictor():
     model = mimo_model()
     ctrl = mpsmc(model, 10.0, horizon=5, predictor="ar", predictor_order=3)
     c = np.array([[1.6, -0.9, 0.1], [0.5, 0.2, 0.1]])
-    ctrl._ib[K.I_PRED] = K.PRED_FIXED  # freeze the kernel's predictor at chosen coefficients
-    ctrl._section(K.S_PC)[:] = c.ravel()
+    ctrl.kernel.fix_predictor(c)  # freeze the kernel's predictor at chosen coefficients
     e = np.random.default_rng(1).standard_normal((300, 2))
     want = drives(ctrl, e)
     got = state_space_drives(la.mpsmc_feedback(ctrl.design, c), e)

@@ -17,7 +17,6 @@ import pytest
 from arx_models import mimo_model, siso_model
 
 import mslms.control as mc
-from mslms.control import kernels as K
 from mslms.control.mpsmc import design_mpsmc_lines
 
 FS = 1000.0
@@ -59,7 +58,7 @@ def test_horizon_prediction_of_a_sum_of_sinusoids_is_exact(make):
     res = mc.run_signal(ctrl, np.zeros(n), s[:n], path=mc.ControlPath(fir=model.impulse(600)))
     assert not res.diverged
     # the last output filtered with e_{n-2}: Psi[i] xf predicts s_{n-1+i}, i = 0..N
-    xf = ctrl._section(K.S_XFO).reshape(L, -1)
+    xf = ctrl.kernel.section("xfo").reshape(L, -1)
     pred = xf @ d.Psi.T  # (L, N + 1)
     np.testing.assert_allclose(pred.T, s[n - 1 : n - 1 + d.Psi.shape[0]], rtol=0, atol=1e-9 * np.abs(s).max())
 
@@ -143,7 +142,7 @@ def test_watchdog_and_limits_still_work():
     res = mc.run_signal(ctrl, np.zeros(n), d, path=mc.ControlPath(fir=model.impulse(600)))
     assert not res.diverged and np.max(np.abs(res.y)) <= 0.05
     ctrl.reset()
-    assert not np.any(ctrl._section(K.S_E)) and not np.any(ctrl._section(K.S_XO))
+    assert not np.any(ctrl.kernel.section("E")) and not np.any(ctrl.kernel.section("xo"))
 
 
 # ---- refusals --------------------------------------------------------------------------------------------

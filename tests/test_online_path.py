@@ -78,8 +78,8 @@ class Block:
     def run(self, r, d):
         n = r.shape[0]
         y, e = np.zeros((n, M)), np.zeros((n, L))
-        w = np.zeros((self.n_rec, max(1, self.c._section(K.S_W).size)))
-        nrec = self.fn(self.c._ib, self.c._fb, r, d, self.true, self.yh, y, e, w, self.record_every, self.k)
+        w = np.zeros((self.n_rec, max(1, self.c.kernel.section("w").size)))
+        nrec = self.fn(self.c.kernel.ib, self.c.kernel.fb, r, d, self.true, self.yh, y, e, w, self.record_every, self.k)
         self.rows.append(w[:nrec].copy())
         self.k += n
         return y, e
@@ -547,7 +547,7 @@ def test_runaway_model_stops_the_controller():
     """A model blown up to 1e200 overflows on its first step: reason 8, zero (finite) drives after."""
     true = true_path(1)
     c = build("eriksson", 0.5 * true)
-    c._section(K.S_SP)[:] = 1e200
+    c.kernel.section("sp")[:] = 1e200
     blk = Block(c, true)
     y, _ = blk.run(*signals(100, 0.0))
     assert c.diverged and c.divergence.reason == K.DIV_REASONS[8]

@@ -146,7 +146,6 @@ def test_model_based_parts_are_redesigned_from_the_online_model(monkeypatch):
     """SM-LMS2's direction is the online model's dominant tap block (closed form, G0ᵀ / max |G0|), MPSMC's
     redesign is installed when predicted stable and refused, with the old design kept, when it is not."""
     from mslms.control import ControlPath, make_controller
-    from mslms.control import kernels as K
     from mslms.control.online import OnlinePath
     from mslms.control.smlms import feedback_direction
 
@@ -154,22 +153,22 @@ def test_model_based_parts_are_redesigned_from_the_online_model(monkeypatch):
     fir = rng.standard_normal((2, 2, 8)) * np.exp(-np.arange(8) / 2.0)
     on = OnlinePath(scheme="cleaned")
     sm = make_controller("sm-lms2", 2, 2, 2, path=ControlPath(fir=fir), online=on, mu=1e-4)
-    sm._section(K.S_SP)[:] = (-fir).ravel()  # as if the online model had found the path's sign reversed
+    sm.kernel.section("sp")[:] = (-fir).ravel()  # as if the online model had found the path's sign reversed
     assert sm.refresh_from_online() == "accepted"
     want = feedback_direction(ControlPath(fir=-fir), 2, 2)
-    assert np.array_equal(sm._section(K.S_GAM).reshape(2, 2), want)
+    assert np.array_equal(sm.kernel.section("gam").reshape(2, 2), want)
 
     path = ControlPath.from_tf([0.0, 0.5, 0.2], [1.0, -0.5])
     mp = make_controller("mpsmc", 1, 1, 1, path=path, online=on, lam=1.0)
-    kz = mp._section(K.S_KZ).copy()
+    kz = mp.kernel.section("Kz").copy()
     assert mp.refresh_from_online() == "accepted"  # the same path: a stable redesign
-    assert np.allclose(mp._section(K.S_KZ), kz, rtol=0.05, atol=1e-6 * np.max(np.abs(kz)))  # refit, same path
+    assert np.allclose(mp.kernel.section("Kz"), kz, rtol=0.05, atol=1e-6 * np.max(np.abs(kz)))  # refit, same path
     # a redesign predicted unstable is refused and the design in use stays, bit for bit
     import mslms.control.loop_analysis as la
 
     monkeypatch.setattr(la, "spectral_radius", lambda plant, ctrl: 1.5)
-    mp._section(K.S_SP)[:] *= 3.0
-    before = mp._section(K.S_KZ).copy()
+    mp.kernel.section("sp")[:] *= 3.0
+    before = mp.kernel.section("Kz").copy()
     outcome = mp.refresh_from_online()
     assert outcome.startswith("rejected: predicted closed-loop spectral radius 1.5000")
-    assert np.array_equal(mp._section(K.S_KZ), before) and mp.design is not None
+    assert np.array_equal(mp.kernel.section("Kz"), before) and mp.design is not None

@@ -19,9 +19,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..core.validation import check_array, check_float, check_int
-from . import kernels as K
 from .actuator_health import ActuatorHealth, decide, path_gains
-from .online import SCHEMES, OnlinePath, resized_fir
+from .kernels.buffers import KernelBuffers
+from .kernels.codes import DivergenceReason, FeedbackLaw, FeedforwardRule, OnlineScheme, Predictor
+from .online import OnlinePath, resized_fir
 from .paths import ARXModel, ControlPath
 
 
@@ -131,32 +132,6 @@ class Divergence:
     reason: str
 
 
-_STATE_SECTIONS = (
-    K.S_OW,
-    K.S_W,
-    K.S_RBUF,
-    K.S_XF,
-    K.S_EPREV,
-    K.S_Y,
-    K.S_YFF,
-    K.S_YFB,
-    K.S_SAT,
-    K.S_S,
-    K.S_E,
-    K.S_EOLD,
-    K.S_U,
-    K.S_DH,
-    K.S_PX,
-    K.S_XO,
-    K.S_XFO,
-    K.S_VH,
-    K.S_HW,
-    K.S_EO,
-    K.S_AH,
-    K.S_PHW,  # the phasor gains are computed again from the model at the first sample
-)
-
-
 class Controller:
     """Base class: a concrete controller sets the class attributes and, where needed, :meth:`_design`.
 
@@ -183,8 +158,8 @@ class Controller:
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     Params: ClassVar[type[Params]] = Params
-    ff_rule: ClassVar[int] = K.FF_NONE
-    fb_law: ClassVar[int] = K.FB_NONE
+    ff_rule: ClassVar[FeedforwardRule] = FeedforwardRule.NONE
+    fb_law: ClassVar[FeedbackLaw] = FeedbackLaw.NONE
     needs_path: ClassVar[bool] = False
 
     def __init__(
@@ -221,7 +196,9 @@ class Controller:
             raise ValueError(f"controller {self.name!r} needs a control-path model: pass path=ControlPath(...)")
         self.path = path
         self.model = model
-        self.filtered = bool(getattr(self.params, "filtered", False)) or (self.needs_path and self.ff_rule != K.FF_NONE)
+        self.filtered = bool(getattr(self.params, "filtered", False)) or (
+            self.needs_path and self.ff_rule != FeedforwardRule.NONE
+        )
         if self.filtered and path is None:
             raise ValueError(f"filtered=True for {self.name!r} needs a control-path model (path=...)")
         self.online = online if online is not None else OnlinePath()
@@ -238,7 +215,7 @@ class Controller:
             self.path = ControlPath(fir=resized_fir(path.fir, self.online.taps))  # the exact ARX form no longer holds
         self._check_reference_filter()
         self._actuators: list[ActuatorHealth] = []  # one per actuator with online identification (_reset_online)
-        if self.ff_rule != K.FF_NONE and not self.filtered and self.n_act != self.n_err:
+        if self.ff_rule != FeedforwardRule.NONE and not self.filtered and self.n_act != self.n_err:
             raise ValueError(
                 f"{self.name!r} without a filtered reference pairs actuator m with sensor m and "
                 f"needs n_act == n_err, got n_act={self.n_act}, n_err={self.n_err}; "
@@ -266,14 +243,15 @@ class Controller:
         if why is not None:
             raise ValueError(f"reference_filter = 'phasor' for {self.name!r} needs {why}")
 
-    def _design(self) -> dict[int, np.ndarray]:
-        """Design arrays of the feedback law by section (SMC direction, MPSMC matrices)."""
+    def _design(self) -> dict[str, np.ndarray]:
+        """Design arrays of the feedback law by kernel section name (SMC direction ``gam``, MPSMC's ``A``,
+        ``B``, gains ...)."""
         return {}
 
     def _build(self) -> None:
         M, R, L = self.n_act, self.n_refs, self.n_err
         p = self.params
-        T = getattr(p, "taps", 1) if self.ff_rule != K.FF_NONE else 0
+        T = getattr(p, "taps", 1) if self.ff_rule != FeedforwardRule.NONE else 0
         on = self.online.on
         Ls = self.path.n_taps if self.filtered or on else 1
         th = self.online.cancel_taps if self.online.scheme == "cleaned" else 0
@@ -282,74 +260,83 @@ class Controller:
             H = max(T, 2)
         design = self._design()
         self._design_arrays = design
-        n = design[K.S_A].shape[0] if K.S_A in design else 0
-        kp = design.get(K.S_KP)  # (M, N, L) gains of a predicted disturbance sequence, when predicting
-        n_hor, order = (kp.shape[1], design[K.S_PC].shape[1]) if kp is not None else (0, 0)
-        nae = getattr(self, "_n_error_lags", 0)
-        kind = getattr(self, "_predictor_kind", K.PRED_HOLD)
-        lines = kind == K.PRED_LINES  # output-disturbance law: its own gains, no ΔU state (S_EOLD, S_KZ, S_KD)
-        k2 = design[K.S_OKG].shape[0] if lines else 0
-        # sizes and modes first: the float layout follows from them (kernels.section_shapes, its one definition)
-        self._ib = ib = np.zeros(K.N_INT, dtype=np.int64)
-        ib[K.I_M], ib[K.I_R], ib[K.I_T], ib[K.I_L], ib[K.I_LS], ib[K.I_H] = M, R, T, L, Ls, H
-        ib[K.I_FF], ib[K.I_FILT], ib[K.I_FB] = self.ff_rule, int(self.filtered), self.fb_law
-        ib[K.I_N], ib[K.I_NAE] = n, nae
-        ib[K.I_HAS_LIM] = int(self.limits is not None)
-        ib[K.I_PRED] = kind if kp is not None or lines else K.PRED_HOLD
-        ib[K.I_PORD], ib[K.I_HOR] = order, n_hor
-        ib[K.I_NLINE] = k2 // 2
-        ib[K.I_NREFMAX] = self.watchdog.window
-        ib[K.I_HLTH] = int(self.watchdog.isolate_sensors)
-        ib[K.I_ONL] = SCHEMES.index(self.online.scheme)  # the order of K.ONL_*
-        ib[K.I_OSEED], ib[K.I_OTH], ib[K.I_OACT] = self.online.seed, th, 1
-        ib[K.I_OWIN] = self.online.identify_samples if self.online.refit and th else 0
-        ib[K.I_OJUMP] = int(self.online.refit_weights)
-        ib[K.I_PHP] = self.phasor_pairs
-        offsets = np.zeros(K.N_SECTIONS + 1, dtype=np.int64)
-        offsets[1:] = np.cumsum([math.prod(shape) for shape in K.section_shapes(ib)])
-        ib[K.I_OFF : K.I_OFF + K.N_SECTIONS + 1] = offsets
-        self._fb = np.zeros(int(offsets[-1]), dtype=np.float64)
-        par = self._section(K.S_PAR)
+        n = design["A"].shape[0] if "A" in design else 0
+        kp = design.get("Kp")  # (M, N, L) gains of a predicted disturbance sequence, when predicting
+        n_hor, order = (kp.shape[1], design["pc"].shape[1]) if kp is not None else (0, 0)
+        kind = getattr(self, "_predictor_kind", Predictor.HOLD)
+        lines = kind == Predictor.LINES  # output-disturbance law: its own gains, no ΔU state (Eold, Kz, Kd)
+        self.kernel = k = KernelBuffers(
+            n_act=M,
+            n_refs=R,
+            n_err=L,
+            taps=T,
+            model_taps=Ls,
+            ref_history=H,
+            ff_rule=self.ff_rule,
+            fb_law=self.fb_law,
+            filtered=self.filtered,
+            error_state=n,
+            error_lags=getattr(self, "_n_error_lags", 0),
+            limits=self.limits is not None,
+            predictor=kind if kp is not None or lines else Predictor.HOLD,
+            predictor_order=order,
+            horizon=n_hor,
+            n_lines=design["okg"].shape[0] // 2 if lines else 0,
+            watchdog_window=self.watchdog.window,
+            isolate_sensors=self.watchdog.isolate_sensors,
+            online=OnlineScheme.from_name(self.online.scheme),
+            online_seed=self.online.seed,
+            cancel_taps=th,
+            refit_window=self.online.identify_samples if self.online.refit and th else 0,
+            refit_weights=self.online.refit_weights,
+            phasor_pairs=self.phasor_pairs,
+        )
         have = {f.name: getattr(p, f.name) for f in fields(p)}
-        for slot, name, absent, to_slot in K.PARAM_SLOTS:
-            v = have.get(name, absent)
-            par[slot] = v if to_slot is None else to_slot(v)
-        par[K.P_PDELTA] = getattr(self, "_predictor_delta", 0.0)
-        par[K.P_LO], par[K.P_HI] = self.limits if self.limits is not None else (-math.inf, math.inf)
         wd = self.watchdog
-        par[K.P_WLIM], par[K.P_GROWTH2] = wd.weight_limit, 10.0 ** (wd.growth_db / 10.0)
-        par[K.P_FASTC], par[K.P_DRVLIM] = wd.fast_coef, wd.drive_limit
-        par[K.P_STUCKN], par[K.P_RECOVN] = wd.stuck_samples, wd.recover_samples
-        par[K.P_ISOLR] = 10.0 ** (wd.isolate_ratio_db / 10.0)
+        lo, hi = self.limits if self.limits is not None else (-math.inf, math.inf)
+        k.set_parameters(
+            mu=have.get("mu", 0.0),
+            leakage=have.get("leakage", 0.0),
+            alpha=have.get("alpha", 1.0),
+            gain=have.get("gain", 0.0),
+            epsilon=have.get("epsilon", 1.0),
+            delta=have.get("delta", 0.0),
+            predictor_mu=have.get("predictor_mu", 0.0),
+            input_keep=1.0 - have.get("input_leak", 0.0),
+            predictor_delta=getattr(self, "_predictor_delta", 0.0),
+            low=lo,
+            high=hi,
+            weight_limit=wd.weight_limit,
+            growth=10.0 ** (wd.growth_db / 10.0),
+            fast_coef=wd.fast_coef,
+            drive_limit=wd.drive_limit,
+            stuck_samples=wd.stuck_samples,
+            recover_samples=wd.recover_samples,
+            isolate_ratio=10.0 ** (wd.isolate_ratio_db / 10.0),
+        )
         if self.filtered or on:
-            self._section(K.S_SP)[:] = self.path.fir.ravel()
+            k.write({"sp": self.path.fir})
         if on:
-            osp = self._section(K.S_OS)
-            for name, v in self.online.settings().items():
-                osp[getattr(K, "O_" + name)] = v
+            k.set_online_settings(self.online.settings())
             self._reset_online()
-        for s, arr in design.items():
-            self._section(s)[:] = np.ravel(arr)
+        k.write(design)
         self._y = np.zeros(M)
         self._rshape = (R,)
         self._eshape = (L,)
-
-    def _section(self, s: int) -> np.ndarray:
-        return self._fb[self._ib[K.I_OFF + s] : self._ib[K.I_OFF + s + 1]]
 
     # ---- streaming contract ---------------------------------------------------------------------------
     def output(self, r) -> np.ndarray:
         """Drive (M,) for reference sample ``r`` (R,)."""
         if r.__class__ is not np.ndarray or r.dtype is not _F64 or r.shape != self._rshape:
             r = _coerce("r", r, self._rshape)
-        K.output(self._ib, self._fb, r, self._y)
+        self.kernel.output(r, self._y)
         return self._y.copy()
 
     def adapt(self, e) -> None:
         """Adapt with the error (L,) measured after the last drive."""
         if e.__class__ is not np.ndarray or e.dtype is not _F64 or e.shape != self._eshape:
             e = _coerce("e", e, self._eshape)
-        K.adapt(self._ib, self._fb, e)
+        self.kernel.adapt(e)
 
     def update(self, e, r, out: np.ndarray | None = None) -> np.ndarray:
         """Fused closed-loop tick: ``adapt(e)`` then ``output(r)``.
@@ -362,17 +349,17 @@ class Controller:
         if r.__class__ is not np.ndarray or r.dtype is not _F64 or r.shape != self._rshape:
             r = _coerce("r", r, self._rshape)
         if out is None:
-            K.update(self._ib, self._fb, e, r, self._y)
+            self.kernel.update(e, r, self._y)
             return self._y.copy()
         if out.__class__ is not np.ndarray or out.dtype is not _F64 or out.shape != self._y.shape:
             raise ValueError(f"out must be a float64 array of shape {self._y.shape}")
-        K.update(self._ib, self._fb, e, r, out)
+        self.kernel.update(e, r, out)
         return out
 
     def tick_kernel(self):
         """``(fn, ib, fb)`` with ``fn(ib, fb, e, r, out)`` the compiled :meth:`update` without the argument
         checks: for a simulation loop that already passes float64 arrays of the right shapes."""
-        return K.update, self._ib, self._fb
+        return self.kernel.tick_kernel()
 
     def warm_up(self) -> None:
         """Compile (or load from the cache) the kernels with one zero tick, then :meth:`reset`: keeps the
@@ -382,49 +369,33 @@ class Controller:
 
     def reset(self) -> None:
         """Zero weights and histories, re-arm the watchdog; parameters and design are kept."""
-        for s in _STATE_SECTIONS:
-            self._section(s)[:] = 0.0
-        if K.S_PC in self._design_arrays:  # an adaptive predictor restarts from its designed coefficients
-            self._section(K.S_PC)[:] = np.ravel(self._design_arrays[K.S_PC])
-        par = self._section(K.S_PAR)
-        par[K.P_MSF] = par[K.P_MSREF] = 0.0
-        for i in (K.I_DIV, K.I_DIVK, K.I_DIVWHY, K.I_K, K.I_NREF, K.I_NISO):
-            self._ib[i] = 0
+        self.kernel.reset(self._design_arrays)
         self._reset_online()
-        hl = self._section(K.S_HL).reshape(-1, K.N_HL)
-        ref = hl[:, K.H_REF].copy()  # the control-off levels the loop gave stay
-        hl[:] = 0.0
-        hl[:, K.H_LAST] = np.nan  # no reading yet: the first one cannot repeat it
-        hl[:, K.H_REF] = ref
 
     def _reset_online(self) -> None:
         """Online identification back to its start: the initial model, the lowest noise level, no history."""
         if not self.online.on:
             return
-        self._section(K.S_SP)[:] = self.path.fir.ravel()
-        osp = self._section(K.S_OS)
-        osp[K.O_FIRST_STATE :] = 0.0
-        osp[K.O_G2] = self.online.min_gain2  # the initial model is trusted until the errors say otherwise
-        osp[K.O_MUS] = self.online.mu_min if self.online.scheme == "cleaned" else self.online.mu
-        osp[K.O_CSC] = 1.0
-        osp[K.O_S2] = float(np.sum(self.path.fir**2)) / self.n_err
+        # the initial model is trusted until the errors say otherwise: the lowest noise level
+        step = self.online.mu_min if self.online.scheme == "cleaned" else self.online.mu
+        self.kernel.reset_online(self.path.fir, self.online.min_gain2, step)
         self._actuators = [ActuatorHealth() for _ in range(self.n_act)]
 
     @property
     def uses_path_model(self) -> bool:
         """Whether the path model acts on the control: a filtered reference or model-based feedback."""
-        return self.filtered or self.fb_law != K.FB_NONE
+        return self.filtered or self.fb_law != FeedbackLaw.NONE
 
     @property
     def online_active(self) -> bool:
         """Online identification is on and not paused."""
-        return self.online.on and bool(self._ib[K.I_OACT])
+        return self.online.on and self.kernel.online_active
 
     def set_online_active(self, active: bool) -> None:
         """Pause (no noise, the model held as it is) or resume online identification (3D view's switch)."""
         if not self.online.on:
             raise ValueError(f"{self.name!r} was built without online path identification (online_path = 'off')")
-        self._ib[K.I_OACT] = int(bool(active))
+        self.kernel.set_online_active(active)
 
     def refresh_from_online(self) -> str | None:
         """Redesign what the path model shapes beyond the filtered reference (which uses the online model at
@@ -439,27 +410,23 @@ class Controller:
         none without online identification, while it is paused, or once diverged."""
         if not self.online.on or not self.online_active or self.diverged:
             return []
-        sp = self._section(K.S_SP).reshape(self.path.fir.shape)
-        ah = self._section(K.S_AH).reshape(self.n_act, K.N_AH)
-        w = self._section(K.S_W).reshape(self.n_act, -1)
+        k = self.kernel
+        sp, w = k.view("sp"), k.view("w").reshape(self.n_act, -1)
         events = []
         for m, (lvl, g) in enumerate(zip(*path_gains(sp, self.path.fir), strict=True)):
             what = decide(self._actuators[m], lvl, g, self.n_samples)
             if what == "isolate":
-                ah[m, K.A_ISO] = 1.0
+                k.isolate_actuator(m, True)
                 sp[:, m, :] = 0.0  # the model says what the plant does: nothing (the probe relearns it)
                 w[m] = 0.0  # frozen there while isolated: a restored actuator starts from rest
             elif what == "restore":
-                ah[m, K.A_ISO] = 0.0
+                k.isolate_actuator(m, False)
             if what is not None:
                 events.append((m, what))
         if events:  # a known change of the plant: its levels now are the new normal the noise is scheduled on
-            osp = self._section(K.S_OS)
-            osp[K.O_FLF], osp[K.O_FLE] = osp[K.O_PF], osp[K.O_PE]
+            k.reset_online_floors()
         if all(h.isolated for h in self._actuators):  # nothing sane is left to control with: stop, as the kernels do
-            ib = self._ib
-            ib[K.I_DIV], ib[K.I_DIVK], ib[K.I_DIVWHY] = 1, ib[K.I_K], 9
-            self._section(K.S_Y)[:] = 0.0
+            k.stop(DivergenceReason.ALL_ACTUATORS_ISOLATED)
         return events
 
     def actuator_health(self) -> list[dict[str, Any]]:
@@ -472,7 +439,7 @@ class Controller:
         """A copy of the path model as identified online so far, None without online identification."""
         if not self.online.on:
             return None
-        return ControlPath(fir=self._section(K.S_SP).reshape(self.path.fir.shape).copy())
+        return ControlPath(fir=self.kernel.view("sp").copy())
 
     def online_status(self) -> dict[str, float] | None:
         """Online identification now: ``noise_v`` (rms per actuator, V), ``noise_db`` (power relative to the
@@ -483,24 +450,13 @@ class Controller:
         loop); None without online identification."""
         if not self.online.on:
             return None
-        o = self._section(K.S_OS)
-        g2 = float(o[K.O_G2]) if self.online_active else 0.0
+        o = self.kernel.online_state()
+        g2 = o.pop("noise_gain2") if self.online_active else 0.0 * o.pop("noise_gain2")
         return dict(
             active=self.online_active,
             noise_v=math.sqrt(g2) * self.online.noise_v,
             noise_db=10.0 * math.log10(g2) if g2 > 0 else -math.inf,
-            model_noise=float(o[K.O_PSV]),
-            modelling_error=float(o[K.O_PF]),
-            control_error=float(o[K.O_PE]),
-            modelling_floor=float(o[K.O_FLF]),
-            control_floor=float(o[K.O_FLE]),
-            excess=float(o[K.O_RHO]),
-            modelling_excess=float(o[K.O_RHOF]),
-            control_step_scale=float(o[K.O_CSC]),
-            step=float(o[K.O_MUS]),
-            refits=int(o[K.O_NREFIT]),
-            refit_samples=int(o[K.O_REFITK]),
-            refit_running=bool(o[K.O_RS + K.RS_STAGE] != K.RF_IDLE),
+            **o,
         )
 
     def arm_watchdog(self, mean_square: float, per_sensor=None) -> None:
@@ -512,76 +468,57 @@ class Controller:
         square, is the reference of the sensor health screening (``watchdog.isolate_sensors``).
         """
         ms = check_float("mean_square", mean_square, 0.0, low_open=True)
-        par = self._section(K.S_PAR)
-        par[K.P_MSREF] = ms
-        par[K.P_MSF] = ms
-        self._ib[K.I_NREF] = self._ib[K.I_NREFMAX]
-        hl = self._section(K.S_HL).reshape(-1, K.N_HL)
-        if per_sensor is not None and hl.shape[0]:
+        per = None
+        if per_sensor is not None and self.watchdog.isolate_sensors:
             per = check_array("per_sensor", per_sensor, shape=(self.n_err,))
             if not np.all(per > 0):
                 raise ValueError(f"per_sensor must hold {self.n_err} mean squares > 0, got {per.tolist()}")
-            hl[:, K.H_REF] = per
-            hl[:, K.H_MS] = per  # the fast mean squares start at the control-off level
+        self.kernel.arm_watchdog(ms, per)
 
     # ---- inspection -----------------------------------------------------------------------------------
     @property
     def taps(self) -> int:
-        return int(self._ib[K.I_T])
+        return self.kernel.taps
 
     @property
     def weights(self) -> np.ndarray:
         """Copy of the adaptive FIR weights, shape (M, R, taps) (empty taps for pure feedback)."""
-        return self._section(K.S_W).reshape(self.n_act, self.n_refs, self.taps).copy()
+        return self.kernel.section("w").reshape(self.n_act, self.n_refs, self.taps).copy()
 
     def sensor_health(self) -> list[dict[str, Any]]:
         """Per error sensor: ``isolated`` (now), ``reason`` (of the last isolation), ``isolations`` (count),
         ``first_isolated`` and ``last_change`` (sample indices, None when never); empty without health
         monitoring (``watchdog.isolate_sensors``)."""
-        hl = self._section(K.S_HL).reshape(-1, K.N_HL)
-        out = []
-        for row in hl:
-            n = int(row[K.H_NISO])
-            out.append(
-                {
-                    "isolated": bool(row[K.H_STATUS]),
-                    "reason": K.SENSOR_REASONS.get(int(row[K.H_REASON])) if n else None,
-                    "isolations": n,
-                    "first_isolated": int(row[K.H_FIRST]) if n else None,
-                    "last_change": int(row[K.H_CHANGE]) if n else None,
-                }
-            )
-        return out
+        return self.kernel.sensor_rows()
 
     @property
     def n_samples(self) -> int:
         """Samples adapted so far."""
-        return int(self._ib[K.I_K])
+        return self.kernel.n_samples
 
     @property
     def diverged(self) -> bool:
-        return bool(self._ib[K.I_DIV])
+        return self.kernel.diverged
 
     @property
     def divergence(self) -> Divergence | None:
-        if not self._ib[K.I_DIV]:
-            return None
-        return Divergence(index=int(self._ib[K.I_DIVK]), reason=K.DIV_REASONS[int(self._ib[K.I_DIVWHY])])
+        d = self.kernel.divergence()
+        return None if d is None else Divergence(index=d[0], reason=d[2])
 
     def filtered_reference(self) -> np.ndarray:
         """Copy of the newest filtered reference x'_{l,m,r} (L, M, R) of the last drive (empty when the
         controller filters none): the path model applied to the reference, by its FIR or its complex gain."""
-        return self._section(K.S_XF).reshape(-1, self.n_act, self.n_refs, max(self.taps, 1))[..., 0].copy()
+        return self.kernel.section("xf").reshape(-1, self.n_act, self.n_refs, max(self.taps, 1))[..., 0].copy()
 
     @property
     def feedforward_output(self) -> np.ndarray:
         """Feedforward part y_F (M,) of the last drive."""
-        return self._section(K.S_YFF).copy()
+        return self.kernel.section("yff").copy()
 
     @property
     def feedback_output(self) -> np.ndarray:
         """Feedback part (M,) of the last drive (sliding-mode or MPSMC), before limits."""
-        return self._section(K.S_YFB).copy()
+        return self.kernel.section("yfb").copy()
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: name, sizes, parameters, limits."""

@@ -12,8 +12,8 @@ on the same path with phase over 90 degrees diverges.
 
 from __future__ import annotations
 
-from . import kernels as K
 from .base import Controller
+from .kernels.codes import FeedforwardRule
 from .lms import LMSParams
 from .registry import register
 
@@ -23,5 +23,5 @@ class FxLMS(Controller):
     name = "fxlms"
     summary = "filtered-x LMS (eq. 12): w <- w - mu x' e, x' = S* u"
     Params = LMSParams
-    ff_rule = K.FF_LMS
+    ff_rule = FeedforwardRule.LMS
     needs_path = True

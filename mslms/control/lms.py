@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import kernels as K
 from .base import Controller, Params, pfield
+from .kernels.codes import FeedforwardRule
 from .registry import register
 
 #: the forms of a filtered reference (``reference_filter``): the path model's FIR, or its complex gain
@@ -51,4 +51,4 @@ class LMS(Controller):
     name = "lms"
     summary = "LMS (eq. 11): w <- w - mu u e"
     Params = LMSParams
-    ff_rule = K.FF_LMS
+    ff_rule = FeedforwardRule.LMS

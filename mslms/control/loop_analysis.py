@@ -41,10 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.validation import check_array, check_float, check_int
-from . import kernels as K
 from .base import Controller
 from .decentralized import Decentralized
-from .mpsmc import MPSMCDesign, MPSMCLinesDesign, design_mpsmc, design_mpsmc_lines
+from .kernels.codes import FeedbackLaw, Predictor
+from .mpsmc_design import MPSMCDesign, MPSMCLinesDesign, design_mpsmc, design_mpsmc_lines
 from .paths import ARXModel, ControlPath
 
 #: the λ grid of :func:`auto_lambda`: 1e-3 .. 1e6, four values per decade
@@ -335,7 +335,9 @@ def has_mpsmc_feedback(ctrl) -> bool:
     """True for a controller (or a decentralised set) whose feedback law is MPSMC."""
     if isinstance(ctrl, Decentralized):
         return all(has_mpsmc_feedback(c) for c in ctrl.controllers)
-    return isinstance(ctrl, Controller) and ctrl.fb_law == K.FB_MPSMC and getattr(ctrl, "design", None) is not None
+    return (
+        isinstance(ctrl, Controller) and ctrl.fb_law == FeedbackLaw.MPSMC and getattr(ctrl, "design", None) is not None
+    )
 
 
 def predictor_coefficients(ctrl: Controller) -> np.ndarray | None:
@@ -345,11 +347,12 @@ def predictor_coefficients(ctrl: Controller) -> np.ndarray | None:
     of a run (or after ``reset()``) those are its designed start, the hold.  The ``"lines"`` law has no such
     coefficients (ValueError; :func:`controller_feedback` handles it).
     """
-    if ctrl._ib[K.I_PRED] == K.PRED_LINES:
+    kind = ctrl.kernel.predictor
+    if kind == Predictor.LINES:
         raise ValueError("predictor='lines' has no linear-predictor coefficients; use controller_feedback(ctrl)")
-    if ctrl._ib[K.I_PRED] == K.PRED_HOLD:
+    if kind == Predictor.HOLD:
         return None
-    return ctrl._section(K.S_PC).reshape(ctrl.n_err, int(ctrl._ib[K.I_PORD])).copy()
+    return ctrl.kernel.section("pc").reshape(ctrl.n_err, ctrl.kernel.predictor_order).copy()
 
 
 def controller_feedback(ctrl, coefficients=None) -> StateSpace:

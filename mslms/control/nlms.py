@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import kernels as K
 from .base import Controller, pfield
+from .kernels.codes import FeedforwardRule
 from .lms import LMSParams
 from .registry import register
 
@@ -29,4 +29,4 @@ class NLMS(Controller):
     name = "nlms"
     summary = "normalised LMS: w <- w - mu/(delta + |x|²) x e"
     Params = NLMSParams
-    ff_rule = K.FF_NLMS
+    ff_rule = FeedforwardRule.NLMS

@@ -4,7 +4,7 @@ Every controller that uses a path model (the filtered-x variants, the sliding-mo
 can identify that model while it controls.  Each actuator adds its own white Gaussian noise v_m, independent
 of the others and of the reference; an adaptive FIR Ŝ (L, M, Ls) driven by the noise history is adapted on
 the modelling error, and the filtered-x controllers filter their reference through it at once.  The
-compiled per-sample code is :func:`mslms.control.kernels._online_model`; this module holds what Python
+compiled per-sample code is :func:`mslms.control.kernels.online_id._online_model`; this module holds what Python
 needs around it.
 
 Schemes
@@ -44,8 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.validation import check_float, check_int
+from .kernels.codes import OnlineScheme
 
-SCHEMES = ("off", "eriksson", "cleaned")
+SCHEMES = tuple(m.name.lower() for m in OnlineScheme)  # the scene's names of the schemes, in code order
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,7 +179,7 @@ class OnlinePath:
         return 1.0 if self.scheme == "eriksson" else 10.0 ** (self.min_noise_db / 10.0)
 
     def settings(self) -> dict[str, float]:
-        """The kernel's settings slots (``kernels.O_*`` names without the prefix) from these parameters."""
+        """The kernel's settings by name (``kernels.layout.ONLINE_SETTINGS``) from these parameters."""
         return dict(
             SIGMA=self.noise_v,
             MUMAX=self.mu,

@@ -31,15 +31,15 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
     """
     from dataclasses import fields
 
-    from . import kernels as K
+    from .kernels.codes import FeedbackLaw
 
     needs = set()
     has_filtered = "filtered" in {f.name for f in fields(cls.Params)}
-    if cls.needs_path or has_filtered or cls.fb_law != K.FB_NONE:
+    if cls.needs_path or has_filtered or cls.fb_law != FeedbackLaw.NONE:
         needs.add("path")
     if has_filtered:
         needs.add("filtered")
-    if cls.fb_law == K.FB_MPSMC:
+    if cls.fb_law == FeedbackLaw.MPSMC:
         needs.add("model")
         needs.add("lines")
     return frozenset(needs)
@@ -48,17 +48,17 @@ def controller_needs(cls: type[Controller]) -> frozenset[str]:
 def uses_path_model(cls: type[Controller], filtered: bool = False) -> bool:
     """Whether controller class ``cls`` (with the ``filtered`` option as given) acts through a path model: a
     filtered reference or model-based feedback (what online path identification can refresh)."""
-    from . import kernels as K
+    from .kernels.codes import FeedbackLaw, FeedforwardRule
 
-    return cls.fb_law != K.FB_NONE or (cls.needs_path and cls.ff_rule != K.FF_NONE) or bool(filtered)
+    return cls.fb_law != FeedbackLaw.NONE or (cls.needs_path and cls.ff_rule != FeedforwardRule.NONE) or bool(filtered)
 
 
 def filters_reference(cls: type[Controller], filtered: bool = False) -> bool:
     """Whether controller class ``cls`` (with the ``filtered`` option as given) filters its reference through
     the path model (what its ``reference_filter`` parameter chooses the form of)."""
-    from . import kernels as K
+    from .kernels.codes import FeedforwardRule
 
-    return cls.ff_rule != K.FF_NONE and (cls.needs_path or bool(filtered))
+    return cls.ff_rule != FeedforwardRule.NONE and (cls.needs_path or bool(filtered))
 
 
 def model_based(name: str) -> bool:

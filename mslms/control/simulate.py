@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.validation import check_array, check_int
-from . import kernels as K
 from .base import Controller, Divergence
+from .kernels import path_step
 from .paths import ControlPath
 
 
@@ -31,7 +31,7 @@ class PathSimulator:
     def step(self, y, d) -> np.ndarray:
         """Push drive ``y`` (M,) and return the error ``d + S * y`` (L,)."""
         e = np.empty(self.path.n_err)
-        K.path_step(self.path.fir, self.history, np.asarray(y, float), np.asarray(d, float), e)
+        path_step(self.path.fir, self.history, np.asarray(y, float), np.asarray(d, float), e)
         return e
 
     def reset(self) -> None:
@@ -114,7 +114,7 @@ def run_signal(
     y = np.zeros((n, c.n_act))
     e = np.zeros((n, c.n_err))
     w = np.zeros((n_rec, c.n_act * c.n_refs * c.taps))
-    got = K.run_block(c._ib, c._fb, r, d, sim.path.fir, sim.history, y, e, w, record_every, k0)
+    got = c.kernel.run_block(r, d, sim.path.fir, sim.history, y, e, w, record_every, k0)
     assert got == n_rec
     idx = k0 + first + record_every * np.arange(n_rec)
     return SignalResult(

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels as K
 from .base import Controller, pfield
+from .kernels.codes import FeedbackLaw, FeedforwardRule
 from .lms import LMSParams
 from .registry import register
 
@@ -49,7 +49,7 @@ class SMLMS1(Controller):
     name = "sm-lms1"
     summary = "sliding-mode LMS 1 (eq. 35): w <- w - mu alpha s u"
     Params = SMLMS1Params
-    ff_rule = K.FF_SMLMS1
+    ff_rule = FeedforwardRule.SMLMS1
 
 
 @register
@@ -57,11 +57,11 @@ class SMLMS2(Controller):
     name = "sm-lms2"
     summary = "sliding-mode LMS 2 (eq. 37-41): LMS + boundary-layer sliding-mode feedback"
     Params = SMLMS2Params
-    ff_rule = K.FF_LMS
-    fb_law = K.FB_SMC
+    ff_rule = FeedforwardRule.LMS
+    fb_law = FeedbackLaw.SMC
 
     def _design(self):
-        return {K.S_GAM: feedback_direction(self.path, self.n_act, self.n_err)}
+        return {"gam": feedback_direction(self.path, self.n_act, self.n_err)}
 
     def refresh_from_online(self):
         """The feedback direction Γ from the online model's dominant tap block."""
@@ -71,7 +71,7 @@ class SMLMS2(Controller):
             gam = feedback_direction(self.online_model(), self.n_act, self.n_err)
         except ValueError as exc:
             return f"rejected: {exc}"
-        self._section(K.S_GAM)[:] = gam.ravel()
+        self.kernel.write({"gam": gam})
         return "accepted"
 
 

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .scene import ACTUATOR_FAULTS, SENSOR_FAULTS, Fault
+from .fault_kinds import ACTUATOR_FAULTS, SENSOR_FAULTS, ActuatorFault, SensorFault
+from .scene import Fault
 
 
 @dataclass
@@ -47,7 +48,7 @@ class LoopFaults:
 
     @property
     def has_noise(self) -> bool:
-        return bool(np.any(self.sf[:, 1] == SENSOR_FAULTS.index("noise")))
+        return bool(np.any(self.sf[:, 1] == SensorFault.NOISE))
 
     def reset(self) -> None:
         self.shold[:] = 0.0
@@ -93,20 +94,20 @@ def _active(f: np.ndarray, i: int, tick: int) -> bool:
 def sensor_faults_py(lf: LoopFaults, fnoise, k: int, tick: int, e: np.ndarray) -> None:
     """The sensor faults active at ``tick`` applied to ``e`` in place (the Python loop's reference)."""
     for i in range(lf.sf.shape[0]):
-        l, kind = int(lf.sf[i, 0]), SENSOR_FAULTS[int(lf.sf[i, 1])]
+        l, kind = int(lf.sf[i, 0]), SensorFault(int(lf.sf[i, 1]))
         if not _active(lf.sf, i, tick):
             if tick < lf.sf[i, 2]:
                 lf.shold[i] = e[l]
             continue
-        if kind == "dropout":
+        if kind == SensorFault.DROPOUT:
             e[l] = 0.0
-        elif kind == "nan":
+        elif kind == SensorFault.NAN:
             e[l] = np.nan
-        elif kind == "stuck":
+        elif kind == SensorFault.STUCK:
             e[l] = lf.shold[i]
-        elif kind == "noise":
+        elif kind == SensorFault.NOISE:
             e[l] += lf.sv[i] * fnoise[k, l]
-        else:
+        elif kind == SensorFault.GAIN:
             e[l] *= lf.sv[i]
 
 
@@ -119,20 +120,25 @@ def actuator_value_py(lf: LoopFaults, tick: int, m: int, v: float) -> float:
             if tick < lf.af[i, 2]:
                 lf.ahold[i] = v
             continue
-        kind = ACTUATOR_FAULTS[int(lf.af[i, 1])]
-        if kind == "dead":
+        kind = ActuatorFault(int(lf.af[i, 1]))
+        if kind == ActuatorFault.DEAD:
             v = 0.0
-        elif kind == "stuck":
+        elif kind == ActuatorFault.STUCK:
             v = lf.ahold[i]
-        elif kind == "gain":
+        elif kind == ActuatorFault.GAIN:
             v *= lf.av[i]
-        else:
+        elif kind == ActuatorFault.SIGN:
             v = -v
     return v
 
 
 #: what each actuator fault does to the stack's small-signal path (the drive's dynamic part to the sensors)
-_PATH_FACTOR = {"dead": lambda v: 0.0, "stuck": lambda v: 0.0, "gain": lambda v: v, "sign": lambda v: -1.0}
+PATH_FACTOR = {
+    ActuatorFault.DEAD: lambda v: 0.0,
+    ActuatorFault.STUCK: lambda v: 0.0,  # a held drive has no dynamic part
+    ActuatorFault.GAIN: lambda v: v,
+    ActuatorFault.SIGN: lambda v: -1.0,
+}
 
 
 def faulted_paths(
@@ -166,7 +172,7 @@ def faulted_paths(
         fir = fir.copy()
         active = [i for i in range(af.shape[0]) if _active(af, i, t)]
         for i in active:
-            fir[:, int(af[i, 0]), :] *= _PATH_FACTOR[ACTUATOR_FAULTS[int(af[i, 1])]](float(faults.av[i]))
+            fir[:, int(af[i, 0]), :] *= PATH_FACTOR[ActuatorFault(int(af[i, 1]))](float(faults.av[i]))
         if active:
             what = f"{what}, with {', '.join(names[i] for i in active)}"
         out.append((t, what, fir))

@@ -26,16 +26,14 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from ..control import kernels as K
+from .fault_kinds import A_DEAD, A_GAIN, A_SIGN, A_STUCK, S_DROPOUT, S_GAIN, S_NAN, S_NOISE, S_STUCK
 
 # numba's cache of :func:`run_ticks` is keyed on this file only, not on the controller kernels it compiles in:
-# the digest of mslms/control/kernels.py is written here so that a change there changes this file too
-# (tests/test_compiled_loop.py fails until it is updated), and the stale compiled loop is never loaded
-KERNELS_DIGEST = "8a4c4474601dcc1e"
+# the digest of the kernel package (mslms.control.kernels.digest) is written here so that a change there
+# changes this file too (tests/test_compiled_loop.py fails until it is updated), and no stale loop is loaded
+KERNELS_DIGEST = "21171e2958df708c"
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
-# fault kinds (mslms.testbed.faults): what the controller's sample becomes, what the stack receives
-S_DROPOUT, S_NAN, S_STUCK, S_NOISE, S_GAIN = 0, 1, 2, 3, 4
-A_DEAD, A_STUCK, A_GAIN, A_SIGN = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
@@ -65,7 +63,7 @@ def sensor_faults(sf, sv, shold, fnoise, k, tick, e):
             e[l] = shold[i]
         elif kind == S_NOISE:
             e[l] += sv[i] * fnoise[k, l]
-        else:
+        elif kind == S_GAIN:
             e[l] *= sv[i]
 
 
@@ -87,7 +85,7 @@ def actuator_value(af, av, ahold, tick, m, v) -> float:
             v = ahold[i]
         elif kind == A_GAIN:
             v *= av[i]
-        else:
+        elif kind == A_SIGN:
             v = -v
     return v
 
@@ -259,7 +257,7 @@ def run_ticks(
             for i in range(mon.shape[0]):
                 P[row, i] = sd[mon[i]]
         if w_every > 0 and (tick - w_origin + 1) % w_every == 0:
-            wflat = K._sec(ib, fb, K.S_W)
+            wflat = K.weights_view(ib, fb)
             for i in range(wflat.shape[0]):
                 W[nw, i] = wflat[i]
             nw += 1

@@ -22,6 +22,7 @@ import numpy as np
 from ..control.lms import REFERENCE_FILTERS
 from ..control.online import SCHEMES, OnlinePath
 from ..signals.gearmesh import mesh_orders
+from .fault_kinds import ACTUATOR_FAULTS, SENSOR_FAULTS
 from .resources import find_model, find_scene, shipped_scenes
 
 ENGINES = ("compiled", "python")  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
@@ -280,10 +281,6 @@ class TransmissibilitySection:
             err("duration_s", self.duration_s, "> 0")
         if self.nperseg < 16:
             err("nperseg", self.nperseg, "an integer >= 16")
-
-
-SENSOR_FAULTS = ("dropout", "nan", "stuck", "noise", "gain")  # what happens to the sample the controller sees
-ACTUATOR_FAULTS = ("dead", "stuck", "gain", "sign")  # what happens to the drive the stack receives
 
 
 @dataclass(frozen=True, kw_only=True)

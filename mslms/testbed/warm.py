@@ -45,7 +45,7 @@ def compile_signal_kernels() -> None:
     # the general loop alone: the reference the specialised loops are held to
     sim = PathSimulator(path)
     y, e, w = np.zeros((16, 1)), np.zeros((16, 1)), np.zeros((16, ctrl.taps))
-    kernels.run_block_general(ctrl._ib, ctrl._fb, r, d, sim.path.fir, sim.history, y, e, w, 1, 0)
+    kernels.run_block_general(ctrl.kernel.ib, ctrl.kernel.fb, r, d, sim.path.fir, sim.history, y, e, w, 1, 0)
     ctrl.reset()
     ctrl.output(np.zeros(1))
     ctrl.adapt(np.zeros(1))

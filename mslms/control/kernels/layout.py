@@ -1,0 +1,354 @@
+"""The layout of a controller's two buffers: integer slots, float sections, parameter and state slots.
+
+A controller's whole state lives in two flat buffers: ``ib`` (int64: sizes, mode flags, counters and the
+offsets of the float sections) and ``fb`` (float64: parameters, weights, histories, MPSMC design).  Passing
+two arrays keeps a streaming call from Python near one microsecond.  This module is the one definition of
+both layouts; each section's comment says which concern owns it (the module of that name in this package).
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
+from .common import _inline, _jit
+
+# numba caches by file: this changes with any module of the package (.digest)
+KERNELS_DIGEST = "21171e2958df708c"
+
+
+# ---- integer slots -------------------------------------------------------------------------------------
+I_M, I_R, I_T, I_L, I_LS, I_H = 0, 1, 2, 3, 4, 5  # actuators, references, taps, sensors, model taps, ref hist
+I_FF, I_FILT, I_FB = 6, 7, 8  # feedforward rule, filtered-x flag, feedback law
+I_N, I_NAE, I_HAS_LIM = 9, 10, 11  # MPSMC error-state size, its error lags, output limits on
+I_DIV, I_DIVK, I_DIVWHY = 12, 13, 14  # divergence flag, sample index, reason code
+I_K, I_NREF, I_NREFMAX = 15, 16, 17  # samples adapted, samples in the watchdog's reference window
+I_PRED, I_PORD, I_HOR = 18, 19, 20  # MPSMC disturbance predictor: kind, order p, horizon N
+I_NLINE = 21  # MPSMC "lines" predictor: number of modelled lines K (oscillator state 2 K per sensor)
+I_HLTH, I_NISO = 22, 23  # sensor health monitoring on; sensors isolated now
+I_ONL, I_OSEED, I_OTH = 24, 25, 26  # online path identification: scheme, noise seed, cancelling-filter taps
+I_OACT = 27  # online identification active (1) or paused (0: no noise, the model held)
+I_OWIN = 28  # the refit's record: samples of one identification it holds (0: no least-squares refit)
+I_OJUMP = 29  # the refit also solves the feedforward weights on its record (1) or leaves them to adapt (0)
+I_PHP = 30  # the filtered reference from the path's complex gain: sine/cosine reference pairs P (0: the FIR)
+I_OFF = 31  # offsets of the float sections start here
+
+# ---- float sections ------------------------------------------------------------------------------------
+#: The controller's state as typed views of ``fb``, one field per float section, in section order (the
+#: section constants S_* below are the field indices).  Shapes: :func:`_shapes`, the one layout definition.
+State = namedtuple(
+    "State",
+    [
+        "par",  # parameters and watchdog state (N_PAR,)
+        "w",  # adaptive weights (M, R, T)
+        "rbuf",  # reference history (R, H)
+        "xf",  # filtered-reference history (L, M, R, T), filtered-x only
+        "sp",  # path model FIR (L, M, Ls), filtered-x only
+        "eprev",  # last error (L,)
+        "y",  # drive (M,)
+        "yff",  # feedforward part (M,)
+        "yfb",  # feedback part (M,)
+        "sat",  # saturation flags (M,)
+        "gam",  # sliding-mode direction (M, L)
+        "s",  # sliding surface (L,)
+        "E",  # MPSMC error state (n,); the parallel model's state X with predictor "lines"
+        "Eold",  # the previous error state (n,)
+        "U",  # MPSMC input of the last tick (M,)
+        "Kz",  # eq. 24 gain rows on [E; U] (M, n + M)
+        "Kd",  # eq. 24 gain rows on the held disturbance (M, n)
+        "A",  # error-state model (n, n)
+        "B",  # (n, M)
+        "dh",  # lumped disturbance estimate (n,), or the sensor disturbance (L,) with "lines"
+        "Kp",  # gains on a predicted disturbance sequence (M, N, L)
+        "pc",  # AR predictor coefficients (L, p)
+        "px",  # AR predictor history and horizon (L, N + p)
+        "Kx",  # "lines": model-state gain (M, n)
+        "Kdx",  # "lines": oscillator-state gain (M, L, 2K)
+        "ocs",  # "lines": cos, sin of each line's rotation per sample (K, 2)
+        "okg",  # "lines": steady-state Kalman gain (2K,)
+        "xo",  # "lines": oscillator prior (L, 2K)
+        "xfo",  # "lines": its filtered estimate (L, 2K)
+        "hl",  # sensor health, one row per sensor (L, N_HL), health monitoring only
+        "ec",  # the error as adapted on: isolated sensors read 0 (L,), health monitoring only
+        "vh",  # auxiliary noise history (M, Ls), online identification only
+        "hw",  # cancelling filter on the reference (L, R, Th), "cleaned" online identification only
+        "eo",  # the error less the model's estimate of the noise in it (L,), online identification only
+        "os",  # online identification settings and state (N_OS,)
+        "ah",  # actuator health, one row per actuator (M, N_AH), online identification only
+        "ow",  # the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
+        # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then four conjugate-
+        # gradient vectors per sensor, a row of per-sensor scalars and the tones' row:
+        # (max(n, M R + 2) + 4 L + 2, max(n, L M R, 4 L))
+        "og",
+        # the filtered reference from the path model's complex gain at each reference pair's frequency
+        # (``reference_filter = "phasor"``, :func:`_phasor_reference`): per pair and path G(w0), G'(w0) as
+        # (Re G, Im G, Re G', Im G'), (P, L, M, 4); per pair w0 (rad/sample) and whether they are set, (P, 2);
+        # scratch cos(w i), sin(w i) of the model's taps, (Ls, 2)
+        "phg",
+        "phw",
+        "phc",
+    ],
+)
+(
+    S_PAR,
+    S_W,
+    S_RBUF,
+    S_XF,
+    S_SP,
+    S_EPREV,
+    S_Y,
+    S_YFF,
+    S_YFB,
+    S_SAT,
+    S_GAM,
+    S_S,
+    S_E,
+    S_EOLD,
+    S_U,
+    S_KZ,
+    S_KD,
+    S_A,
+    S_B,
+    S_DH,
+    S_KP,
+    S_PC,
+    S_PX,
+    S_KX,
+    S_KDX,
+    S_OCS,
+    S_OKG,
+    S_XO,
+    S_XFO,
+    S_HL,
+    S_EC,
+    S_VH,
+    S_HW,
+    S_EO,
+    S_OS,
+    S_AH,
+    S_OW,
+    S_OG,
+    S_PHG,
+    S_PHW,
+    S_PHC,
+) = range(len(State._fields))
+N_SECTIONS = len(State._fields)
+N_INT = I_OFF + N_SECTIONS + 1
+
+# ---- parameter slots inside S_PAR ----------------------------------------------------------------------
+P_MU, P_LEAK, P_ALPHA, P_GAIN, P_EPS, P_DELTA = 0, 1, 2, 3, 4, 5
+P_LO, P_HI, P_WLIM, P_GROWTH2, P_FASTC, P_DRVLIM = 6, 7, 8, 9, 10, 11
+P_MSF, P_MSREF = 12, 13  # watchdog state: fast mean-square error, reference level
+P_PMU, P_PDELTA = 14, 15  # predictor: NLMS step, regularisation of its normalisation
+P_UKEEP = 16  # MPSMC: U_j = ukeep U_{j-1} + dU_j (1 - input leak)
+P_STUCKN, P_RECOVN, P_ISOLR = 17, 18, 19  # sensor health: repeats = stuck, clean samples to recover, level ratio
+N_PAR = 20
+
+# ---- sensor health (section S_HL, one row per sensor) -----------------------------------------------
+H_STATUS, H_REASON, H_STUCK, H_CLEAN, H_LAST, H_MS, H_REF, H_NISO, H_FIRST, H_CHANGE = range(10)
+N_HL = 10
+
+# ---- online identification (section S_OS): settings, then state ------------------------------------
+O_SIGMA, O_MUMAX, O_MUMIN, O_HMU, O_PC, O_RISE, O_BETA, O_G2MIN, O_KAPPA, O_DEAD, O_GC = range(11)
+O_HOLDN, O_EPS, O_IDN = 11, 12, 13  # settings: hold-off before the large step; irreducible share; its budget
+O_RWORK = 14  # setting: the refit's work per tick, multiply-adds (0: all of it in the tick it starts)
+O_G2, O_PF, O_PE, O_PSV, O_FLF, O_FLE, O_RHO, O_MUS, O_S2, O_INIT, O_RHOF, O_CSC, O_HOLD, O_PFS = range(15, 29)
+O_STILL, O_SETTLE, O_BUD = 29, 30, 31
+O_NW = 32  # samples of the present identification in the refit's record
+O_QUIET = 33  # samples the noise stays at its lowest level after a refit
+O_NREFIT, O_REFITK = 34, 35  # refits so far; samples in the last one's record
+O_RS = 36  # the refit in progress (N_RS slots: stage, item, ..., see RS_*)
+#: the settings slots by name (written when the controller is built, never by the kernels): the names of
+#: :meth:`mslms.control.online.OnlinePath.settings`; every slot below O_FIRST_STATE is one of them
+ONLINE_SETTINGS = dict(
+    SIGMA=O_SIGMA,
+    MUMAX=O_MUMAX,
+    MUMIN=O_MUMIN,
+    HMU=O_HMU,
+    PC=O_PC,
+    RISE=O_RISE,
+    BETA=O_BETA,
+    G2MIN=O_G2MIN,
+    KAPPA=O_KAPPA,
+    DEAD=O_DEAD,
+    GC=O_GC,
+    HOLDN=O_HOLDN,
+    EPS=O_EPS,
+    IDN=O_IDN,
+    RWORK=O_RWORK,
+)
+# the refit's stages (RS_STAGE) are the members of codes.RefitStage
+# the refit's progress (in ``os`` from O_RS; :func:`_refit` keeps it in an array of its own): stage, item within
+# the stage, conjugate-gradient iterations, the record's samples, the weights' step asked (1), the step found
+# (1), sensors solved
+RS_STAGE, RS_ITEM, RS_ITER, RS_K, RS_JUMP, RS_DW, RS_SOLVED = range(7)
+N_RS = 7
+N_OS = O_RS + N_RS
+O_FIRST_STATE = O_G2
+
+# ---- actuator health (section S_AH, one row per actuator; online identification only) ----------------
+# isolated (1: the supervisor found its path gone: no control drive, the full noise level to see it come
+# back); the mean of f * ŝv_m and of ŝv_m² over the sensors (the model's projection per actuator); scratch
+A_ISO, A_FS, A_SS, A_C, A_FSN, A_SSN = range(6)
+N_AH = 6
+
+#: the slots filled from a controller's parameters: (slot, parameter name, value when it has no such
+#: parameter, map from the parameter's value to the slot's); the other slots are limits, watchdog settings
+#: and watchdog state
+PARAM_SLOTS = (
+    (P_MU, "mu", 0.0, None),
+    (P_LEAK, "leakage", 0.0, None),
+    (P_ALPHA, "alpha", 1.0, None),
+    (P_GAIN, "gain", 0.0, None),
+    (P_EPS, "epsilon", 1.0, None),
+    (P_DELTA, "delta", 0.0, None),
+    (P_PMU, "predictor_mu", 0.0, None),
+    (P_UKEEP, "input_leak", 0.0, lambda leak: 1.0 - leak),
+)
+
+
+@_inline
+def _sec(ib, fb, s):
+    return fb[ib[I_OFF + s] : ib[I_OFF + s + 1]]
+
+
+@_inline
+def _shapes(ib):
+    """The shape of every float section (section order) from the sizes and modes in ``ib``: the one layout
+    definition, used by :func:`_unpack` here and, through :func:`section_shapes`, to size the buffer."""
+    M, R, T, L, Ls, H = ib[I_M], ib[I_R], ib[I_T], ib[I_L], ib[I_LS], ib[I_H]
+    n = ib[I_N]
+    lf = L if ib[I_FILT] != 0 else 0  # filtered-x histories
+    on = ib[I_ONL] != ONL_OFF
+    lsp = L if lf or on else 0  # the path model: filtered-x, or identified online
+    mo = M if on else 0
+    lc = L if ib[I_ONL] == ONL_CLEANED else 0
+    smc = ib[I_FB] == FB_SMC
+    lines = ib[I_PRED] == PRED_LINES  # output-disturbance law: its own gains, no increment-form state
+    mk = M if n > 0 and not lines else 0
+    pl = L if ib[I_PRED] != PRED_HOLD and not lines else 0
+    N, p = ib[I_HOR], ib[I_PORD]
+    ml = M if lines else 0
+    ll = L if lines else 0
+    k2 = 2 * ib[I_NLINE]
+    lh = L if ib[I_HLTH] != 0 else 0
+    head = (
+        (N_PAR,),
+        (M, R, T),
+        (R, H),
+        (lf, M, R, T),
+        (lsp, M, Ls),
+        (L,),
+        (M,),
+        (M,),
+        (M,),
+        (M,),
+        (M if smc else 0, L),
+        (L if smc else 0,),
+        (n,),
+        (0 if lines else n,),
+        (M if n else 0,),
+        (mk, n + M),
+        (mk, n),
+        (n, n),
+        (n, M),
+        (L if lines else n,),
+        (M if pl else 0, N if pl else 0, pl),
+        (pl, p if pl else 0),
+        (pl, N + p if pl else 0),
+        (ml, n if ml else 0),
+        (ml, ll, k2),
+        (k2 // 2, 2),
+        (k2,),
+        (ll, k2),
+        (ll, k2),
+    )
+    # two displays: CPython builds one this long as a list, which numba cannot type as a tuple
+    tail = ((lh, N_HL), (lh,), (mo, Ls if on else 0), (lc, R if lc else 0, ib[I_OTH] if lc else 0))
+    cap = ib[I_OWIN] if lc else 0  # the refit ("cleaned" only)
+    nv = M * Ls + R if cap else 0
+    og = (max(nv, M * R + 2) + 4 * L + 2 if cap else 0, max(nv, L * M * R, 4 * L) if cap else 0)
+    refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), og)
+    P = ib[I_PHP]
+    phasor = ((P, L if P else 0, M if P else 0, 4 if P else 0), (P, 2 if P else 0), (Ls if P else 0, 2 if P else 0))
+    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit + phasor
+
+
+@_inline
+def weights_view(ib, fb):
+    """The feedforward weights (M R T,) as a flat view of ``fb``: for compiled loops that record them."""
+    return _sec(ib, fb, S_W)
+
+
+@_jit
+def section_shapes(ib):
+    """:func:`_shapes` for Python (sizing the float buffer of a controller)."""
+    return _shapes(ib)
+
+
+@_jit
+def _unpack(ib, fb):
+    """Typed views of every float section (built once per call or once per block, never per sample)."""
+    sh = _shapes(ib)
+    return State(
+        _sec(ib, fb, S_PAR),
+        _sec(ib, fb, S_W).reshape(sh[S_W]),
+        _sec(ib, fb, S_RBUF).reshape(sh[S_RBUF]),
+        _sec(ib, fb, S_XF).reshape(sh[S_XF]),
+        _sec(ib, fb, S_SP).reshape(sh[S_SP]),
+        _sec(ib, fb, S_EPREV),
+        _sec(ib, fb, S_Y),
+        _sec(ib, fb, S_YFF),
+        _sec(ib, fb, S_YFB),
+        _sec(ib, fb, S_SAT),
+        _sec(ib, fb, S_GAM).reshape(sh[S_GAM]),
+        _sec(ib, fb, S_S),
+        _sec(ib, fb, S_E),
+        _sec(ib, fb, S_EOLD),
+        _sec(ib, fb, S_U),
+        _sec(ib, fb, S_KZ).reshape(sh[S_KZ]),
+        _sec(ib, fb, S_KD).reshape(sh[S_KD]),
+        _sec(ib, fb, S_A).reshape(sh[S_A]),
+        _sec(ib, fb, S_B).reshape(sh[S_B]),
+        _sec(ib, fb, S_DH),
+        _sec(ib, fb, S_KP).reshape(sh[S_KP]),
+        _sec(ib, fb, S_PC).reshape(sh[S_PC]),
+        _sec(ib, fb, S_PX).reshape(sh[S_PX]),
+        _sec(ib, fb, S_KX).reshape(sh[S_KX]),
+        _sec(ib, fb, S_KDX).reshape(sh[S_KDX]),
+        _sec(ib, fb, S_OCS).reshape(sh[S_OCS]),
+        _sec(ib, fb, S_OKG),
+        _sec(ib, fb, S_XO).reshape(sh[S_XO]),
+        _sec(ib, fb, S_XFO).reshape(sh[S_XFO]),
+        _sec(ib, fb, S_HL).reshape(sh[S_HL]),
+        _sec(ib, fb, S_EC),
+        _sec(ib, fb, S_VH).reshape(sh[S_VH]),
+        _sec(ib, fb, S_HW).reshape(sh[S_HW]),
+        _sec(ib, fb, S_EO),
+        _sec(ib, fb, S_OS),
+        _sec(ib, fb, S_AH).reshape(sh[S_AH]),
+        _sec(ib, fb, S_OW).reshape(sh[S_OW]),
+        _sec(ib, fb, S_OG).reshape(sh[S_OG]),
+        _sec(ib, fb, S_PHG).reshape(sh[S_PHG]),
+        _sec(ib, fb, S_PHW).reshape(sh[S_PHW]),
+        _sec(ib, fb, S_PHC).reshape(sh[S_PHC]),
+    )
+
+
+@_inline
+def _cfg(ib):
+    """Sizes and modes as an integer tuple: loop-invariant locals for the compiler (no reloads)."""
+    return (
+        ib[I_M],
+        ib[I_R],
+        ib[I_T],
+        ib[I_L],
+        ib[I_LS],
+        ib[I_H],
+        ib[I_FF],
+        ib[I_FILT],
+        ib[I_FB],
+        ib[I_N],
+        ib[I_NAE],
+        ib[I_HAS_LIM],
+    )
