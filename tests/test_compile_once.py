@@ -64,8 +64,9 @@ def test_every_kernel_compiles_for_one_signature():
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stdout.splitlines() if x.startswith("SIGNATURES "))
     sigs = json.loads(line.removeprefix("SIGNATURES "))
-    # every module of the kernel package is walked: its entry points and the per-sample bodies they call
-    assert "mslms.control.kernels.blocks.run_block" in sigs and "mslms.control.kernels.tick._output" in sigs
+    # every module of the kernel package is walked (a body compiled into a caller loaded from the cache is not
+    # compiled again, so only what Python calls shows up)
+    assert "mslms.control.kernels.blocks.run_block" in sigs and "mslms.control.kernels.layout.section_shapes" in sigs
     assert "mslms.testbed.loop_kernel.run_ticks" in sigs
     many = {k: v for k, v in sigs.items() if len(v) > 1}
     assert not many, f"kernels compiled for more than one signature: {many}"

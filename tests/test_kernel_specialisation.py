@@ -220,14 +220,17 @@ def test_divergence_on_the_specialised_loop(mode, why, k):
 
 # ---- the rules the package declares, not a hand-written list ----------------------------------------------
 @pytest.mark.parametrize("rule", [r for r in K.FeedforwardRule if r != K.FeedforwardRule.NONE], ids=lambda r: r.name)
-def test_every_feedforward_rule_is_specialised_and_tested_here(rule):
-    """A rule the SISO loop does not know would silently run as another there: each rule the package declares
-    is in SISO_RULES (the loop's explicit branches) and this file's RULES exercise it."""
+def test_the_siso_loop_takes_only_the_rules_it_knows(rule):
+    """A rule the SISO loop does not know would silently run as another there: the loop is taken only for the
+    rules of SISO_RULES (its explicit branches; any other runs the general loop, see the test below), and every
+    one of those is exercised by this file's RULES against the general loop."""
+    from mslms.control.kernels.blocks import _siso_rule
     from mslms.control.kernels.feedforward import SISO_RULES
 
-    assert rule in SISO_RULES
-    tested = {mc.CONTROLLERS[name.removesuffix("-filtered")].ff_rule for name in RULES}
-    assert rule in tested
+    assert _siso_rule(int(rule)) == (rule in SISO_RULES)
+    if rule in SISO_RULES:
+        tested = {mc.CONTROLLERS[name.removesuffix("-filtered")].ff_rule for name in RULES}
+        assert rule in tested
 
 
 @pytest.mark.parametrize("name", sorted(mc.CONTROLLERS))
