@@ -68,34 +68,12 @@ def _cmd_paper(args) -> int:
     return 0
 
 
-#: keys of [controller] that are not the algorithm's own parameters
-_CONTROLLER_SECTION_KEYS = {
-    "name",
-    "structure",
-    "limit_v",
-    "filtered_reference",
-    "reference_filter",
-    "isolate_sensors",
-    "tuning",
-}
-
-
 def _scene(args, controller: str | None = None):
-    """The scene with the ``--set`` overrides; with ``controller`` (``--controller``), switched to it, and the
-    ``controller.KEY`` overrides of algorithm parameters apply to that controller, not to the scene's."""
+    """The scene with the ``--set`` overrides and ``controller`` (``--controller``), routed by
+    :func:`mslms.testbed.scene.load_scene` (see :func:`~mslms.testbed.scene.scene_from_mapping` for the order)."""
     from .testbed.scene import load_scene
 
-    overrides = [parse_override(s) for s in args.set]
-    if controller is None:
-        scene = load_scene(args.scene, overrides)
-    else:
-
-        def own(key: str) -> bool:
-            section, _, name = key.partition(".")
-            return section == "controller" and name not in _CONTROLLER_SECTION_KEYS and "." not in name
-
-        scene = load_scene(args.scene, [(k, v) for k, v in overrides if not own(k)])
-        scene = scene.with_controller(controller, **{k.partition(".")[2]: v for k, v in overrides if own(k)})
+    scene = load_scene(args.scene, [parse_override(s) for s in args.set], controller)
     if getattr(args, "out", None) is not None:  # before any work: another scene's results are not mixed in
         from .core.atomic import check_output_scene
 

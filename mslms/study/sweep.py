@@ -24,18 +24,15 @@ import json
 import re
 import tomllib
 import zlib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from itertools import product
 from typing import Any
 
 import numpy as np
 
 from ..testbed.resources import find_scene
-from ..testbed.scene import ControllerSection, Scene, load_scene, scene_from_mapping
+from ..testbed.scene import Scene, load_scene, scene_from_mapping
 
-#: keys of [controller] that belong to the section, not to the algorithm (``controller.KEY`` overrides of any
-#: other key set the parameter of the controller a point runs, as ``mslms run --controller`` does)
-SECTION_KEYS = frozenset(f.name for f in fields(ControllerSection)) - {"params"}
 MAX_POINTS = 100_000
 DISTRIBUTIONS = ("uniform(A,B)", "loguniform(A,B)", "normal(MU,SIGMA)", "randint(A,B)")
 _CALL = re.compile(r"^\s*([A-Za-z_]\w*)\s*\((.*)\)\s*$", re.S)
@@ -299,17 +296,9 @@ class SceneSource:
 
 
 def point_scene(source: SceneSource, overrides, controller: str | None) -> Scene:
-    """The scene of one point: what ``mslms run SCENE [--controller C] --set K=V ...`` runs."""
-    overrides = [tuple(kv) for kv in overrides]
-    if controller is None:
-        return scene_from_mapping(source.raw, source.where, overrides)
-
-    def own(key: str) -> bool:
-        section, _, name = key.partition(".")
-        return section == "controller" and name not in SECTION_KEYS and "." not in name
-
-    scene = scene_from_mapping(source.raw, source.where, [(k, v) for k, v in overrides if not own(k)])
-    return scene.with_controller(controller, **{k.partition(".")[2]: v for k, v in overrides if own(k)})
+    """The scene of one point: what ``mslms run SCENE [--controller C] --set K=V ...`` runs (the same router,
+    :func:`mslms.testbed.scene.scene_from_mapping`)."""
+    return scene_from_mapping(source.raw, source.where, [tuple(kv) for kv in overrides], controller)
 
 
 def scene_digest(scene: Scene) -> str:

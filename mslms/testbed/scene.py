@@ -3,7 +3,9 @@
 A scene says which model to load, how to excite it, how the loop samples and delays, which controller
 runs, and for how long.  Loading is strict: an unknown section or key, a wrong type or an out-of-range value
 is a :class:`SceneError` naming the file, the key, the value and what is valid.  Command-line overrides
-(``section.key=value``) are applied to the raw mapping and go through the same validation.
+(``section.key=value``) and a controller choice (``--controller``) go through one router,
+:func:`scene_from_mapping` (:func:`load_scene` reads the file first), which every command calls: the
+overrides are applied to the raw mapping and go through the same validation.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import types
 import typing
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -26,6 +28,7 @@ from .resources import find_model, find_scene, shipped_scenes
 
 ENGINES = ("compiled", "python")  # the closed loop's two implementations (mslms.testbed.loop), bit-identical
 TRANSMISSIBILITY_METHODS = ("h1", "linear", "continuous", "sine")  # see mslms.testbed.frequency_response
+STRUCTURES = ("multichannel", "decentralized")  # controller.structure: one M x L controller, or one per strut
 
 
 class SceneError(ValueError):
@@ -199,9 +202,16 @@ class ControllerSection:
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
     tuning: dict = field(default_factory=dict)
 
+    #: the values of the string keys (``name`` aside: the registry checks it, with the parameters)
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
+        "structure": STRUCTURES,
+        "online_path": SCHEMES,
+        "reference_filter": REFERENCE_FILTERS,
+    }
+
     def check(self, err):
-        if self.structure not in ("multichannel", "decentralized"):
-            err("structure", self.structure, "multichannel or decentralized")
+        if self.structure not in STRUCTURES:
+            err("structure", self.structure, " or ".join(STRUCTURES))
         if self.limit_v < 0:
             err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
         if self.online_path not in SCHEMES:
@@ -231,6 +241,21 @@ class ControllerSection:
         keys = [f.name for f in fields(self) if f.name.startswith("online_")]
         kw = {k.removeprefix("online_"): getattr(self, k) for k in keys if k not in ("online_path", "online_refresh_s")}
         return OnlinePath(scheme=self.online_path, seed=seed, **kw)
+
+
+#: the keys of [controller] that belong to the section, whichever controller runs (the one definition the
+#: router and the error messages use): every other ``controller.KEY`` is a parameter of the controller, and
+#: ``controller.tuning.NAME.KEY`` one of a tuning table
+CONTROLLER_KEYS: tuple[str, ...] = tuple(
+    f.name for f in fields(ControllerSection) if f.name not in ("params", "tuning")
+)
+
+
+def is_controller_parameter(key: str) -> bool:
+    """Whether the override ``key`` sets a parameter of the running controller (``controller.KEY`` with KEY
+    none of :data:`CONTROLLER_KEYS`, not a ``tuning`` entry) rather than a value of the scene's mapping."""
+    section, _, name = key.partition(".")
+    return section == "controller" and bool(name) and "." not in name and name not in (*CONTROLLER_KEYS, "tuning")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -424,9 +449,14 @@ class Scene:
         return Scene(**{**{f.name: getattr(self, f.name) for f in fields(self)}, "controller": ctrl})
 
 
-def load_scene(path: str | Path, overrides: list[tuple[str, Any]] | None = None) -> Scene:
-    """Read and validate a scene file (TOML, or the ``scene.json`` a run saved); ``overrides`` are
-    (``section.key``, value) pairs."""
+def load_scene(
+    path: str | Path, overrides: list[tuple[str, Any]] | None = None, controller: str | None = None
+) -> Scene:
+    """Read and validate a scene file (TOML, or the ``scene.json`` a run saved), then route ``overrides``
+    ((``section.key``, value) pairs) and ``controller`` as :func:`scene_from_mapping` does.
+
+    ``path`` is a file or a shipped scene's name (:func:`mslms.testbed.resources.find_scene`).
+    """
     found = find_scene(path)
     if found is None:
         names = ", ".join(p.stem for p in shipped_scenes())
@@ -442,10 +472,55 @@ def load_scene(path: str | Path, overrides: list[tuple[str, Any]] | None = None)
         raise SceneError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: {exc}") from None
     if not isinstance(data, dict):
         raise SceneError(f"{path}: a scene must be a table of sections")
-    return scene_from_mapping(data, str(path), overrides)
+    return scene_from_mapping(data, str(path), overrides, controller)
 
 
-def scene_from_mapping(data: dict, where: str = "<scene>", overrides: list[tuple[str, Any]] | None = None) -> Scene:
+def scene_from_mapping(
+    data: dict,
+    where: str = "<scene>",
+    overrides: list[tuple[str, Any]] | None = None,
+    controller: str | None = None,
+) -> Scene:
+    """The scene of a raw mapping with the command line's overrides and controller choice, validated: the one
+    router every command (``run``, ``compare``, ``transmissibility``, ``identify``, ``design``, ``view``,
+    ``sweep``) goes through.
+
+    Parameters
+    ----------
+    data : dict
+        The scene's sections as read (TOML or a saved ``scene.json``); not modified.
+    where : str
+        The file it came from, for the messages (and the model's lookup).
+    overrides : list of (str, value), optional
+        ``section.key`` (``faults.NAME.key``, ``changes.NAME.key``, ``controller.tuning.NAME.key``) and value.
+    controller : str, optional
+        The controller to run instead of the scene's (``off`` or a registered name).
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    SceneError
+        One line naming the file, the key, the value and what is valid.
+
+    Notes
+    -----
+    The order: without ``controller`` every override is set in the mapping, and a ``controller.KEY`` that is
+    none of :data:`CONTROLLER_KEYS` is a parameter of the scene's controller (the one ``controller.name``
+    names, overridden or not), checked against its parameters.  With ``controller``, the overrides of the
+    controller's parameters (:func:`is_controller_parameter`) are held back, the others set in the mapping
+    and the scene validated as above; then the controller is switched as :meth:`Scene.with_controller`
+    does: the scene's parameters that ``controller`` has, then its ``[controller.tuning.NAME]`` table, then
+    the held-back overrides, checked against ``controller``'s parameters (an unknown key's message lists
+    :data:`CONTROLLER_KEYS` and those parameters).  So ``controller`` wins over a ``controller.name``
+    override, and the section's own keys (``controller.online_path``, ...) apply whichever controller runs.
+    """
+    if controller is not None:
+        own = {k.partition(".")[2]: v for k, v in overrides or [] if is_controller_parameter(k)}
+        rest = [(k, v) for k, v in overrides or [] if not is_controller_parameter(k)]
+        return scene_from_mapping(data, where, rest).with_controller(controller, **own)
     data = copy.deepcopy(data)
     for key, value in overrides or []:
         section, _, name = key.partition(".")
@@ -598,10 +673,6 @@ def _coerce(tp, value, label: str):
     raise TypeError(f"unsupported scene field type {tp}")
 
 
-#: the keys of [controller] that are not the algorithm's own parameters
-_SECTION_KEYS = tuple(f.name for f in fields(ControllerSection) if f.name not in ("params", "tuning"))
-
-
 def _check_controller(c: ControllerSection, where: str) -> None:
     from ..control import CONTROLLERS
 
@@ -632,11 +703,12 @@ def _check_controller(c: ControllerSection, where: str) -> None:
         )
     cls = CONTROLLERS[c.name]
     valid = [f.name for f in fields(cls.Params)]
-    for k in c.params:
+    for k, v in c.params.items():
         if k not in valid:
+            # the section's keys first, then the parameters it does not already name (reference_filter is both)
+            keys = [*CONTROLLER_KEYS, "tuning.NAME.KEY", *(p for p in valid if p not in CONTROLLER_KEYS)]
             raise SceneError(
-                f"{where}: unknown key controller.{k} for controller {c.name!r}; valid: "
-                f"{', '.join([*_SECTION_KEYS, *valid])}"
+                f"{where}: unknown key controller.{k} = {v!r} for controller {c.name!r}; valid: {', '.join(keys)}"
             )
     try:
         cls.Params(**c.params)

@@ -100,7 +100,9 @@ def transmissibility(scene: Scene, controller: str | None = None, method: str | 
     if method not in TRANSMISSIBILITY_METHODS:
         raise ValueError(f"--method must be one of {', '.join(TRANSMISSIBILITY_METHODS)}, got {method!r}")
     name = controller or scene.controller.name
-    controlled_scene = scene.with_controller(name)  # checks the name before any simulation
+    # switched only to another controller (checking the name before any simulation): switching to the scene's
+    # own would lay its tuning table over the parameters the scene's router already set
+    controlled_scene = scene if name == scene.controller.name else scene.with_controller(name)
     passive_scene = scene.with_controller("off")
     tb = Testbed(passive_scene)
     active = None if name == "off" else measure(controlled_scene, controlled=True)
