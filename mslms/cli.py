@@ -176,40 +176,13 @@ def _cmd_transmissibility(args) -> int:
 
 
 def _cmd_identify(args) -> int:
-    from .core.atomic import atomic_path, write_json
+    from .testbed.identification_file import write_identification
     from .testbed.testbed import Testbed
 
     scene = _scene(args)
     plant, ident, lin = Testbed(scene).identify_and_linearize()
     out = Path(args.out)
-    with atomic_path(out / "identification.npz") as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(
-            fh,
-            fir=ident.path.fir,
-            arx_a=ident.arx.a,
-            arx_b=ident.arx.b,
-            A=lin["A"],
-            B=lin["B"],
-            C=lin["C"],
-            D=lin["D"],
-            control_hz=ident.control_hz,
-            physics_hz=1.0 / plant.dt,
-        )
-    summary = {
-        "scene": scene.name,
-        "control_hz": ident.control_hz,
-        "fir_taps": ident.path.n_taps,
-        "arx_orders": [int(ident.arx.a.shape[0]), int(ident.arx.b.shape[0])],
-        "fir_fit_db": dict(zip(plant.error_names, ident.fir_fit_db.round(2).tolist(), strict=True)),
-        "arx_fit_db": dict(zip(plant.error_names, ident.arx_fit_db.round(2).tolist(), strict=True)),
-        "linearization": {
-            "max_abs_eig": lin["max_abs_eig"],
-            "stable": lin["max_abs_eig"] < 1.0,
-            "fit_db": dict(zip(plant.error_names, np.round(lin["fit_db"], 2).tolist(), strict=True)),
-            "modes": lin["modes"],
-        },
-    }
-    write_json(out / "identification.json", summary)
+    npz, js = write_identification(out, scene.name, plant, ident, lin)
     figures = []
     if not args.no_figures:
         from .plots.frf_figures import write_identification_figure
@@ -224,7 +197,7 @@ def _cmd_identify(args) -> int:
         f"linearisation: max |eig| = {lin['max_abs_eig']:.6f} ({stable}); modes (Hz): "
         + ", ".join(f"{m['freq_hz']:.1f}" for m in lin["modes"])
     )
-    print(f"\nwrote {out / 'identification.json'}, {out / 'identification.npz'} and {len(figures)} figure(s)")
+    print(f"\nwrote {js}, {npz} and {len(figures)} figure(s)")
     return 0
 
 
