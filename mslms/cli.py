@@ -88,48 +88,30 @@ def _finish(summary: dict, args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .core.atomic import write_json
-    from .testbed.evaluate import summarize, tone_table
-    from .testbed.testbed import Testbed
+    from . import api
 
     scene = _scene(args, args.controller)
-    result = Testbed(scene).run(progress=not args.no_progress)
+    run = api.run(scene, progress=not args.no_progress)  # summarised: a run whose metrics fail writes nothing
     out = Path(args.out)
-    summary = summarize(result)  # first: a run whose metrics cannot be computed writes nothing
-    result.save(out)
-    write_json(out / "summary.json", summary)
-    figures = []
-    if not args.no_figures:
-        from .plots.run_figures import write_run_figures
-
-        figures = write_run_figures(result, summary, out)
-    print(tone_table(summary))
+    figures = run.save(out, figures=not args.no_figures, overwrite=args.overwrite)
+    print(run.table())
     print(f"\nwrote {out / 'result.npz'}, {out / 'summary.json'} and {len(figures)} figure(s) in {out}")
-    return _finish(summary, args)
+    return _finish(run.summary, args)
 
 
 def _cmd_compare(args) -> int:
-    from .core.atomic import write_json
-    from .testbed.evaluate import compare_table, summarize
-    from .testbed.testbed import Testbed
+    from . import api
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
     _check_workers(args)
-    base = Testbed(_scene(args))
-    results = base.compare(names, progress=not args.no_progress, workers=args.workers)
-    summaries = {name: summarize(r) for name, r in results.items()}
+    comparison = api.compare(_scene(args), names, progress=not args.no_progress, workers=args.workers)
     out = Path(args.out)
-    write_json(out / "compare.json", {"scene": base.scene.name, "controllers": summaries})
-    figures = []
-    if not args.no_figures:
-        from .plots.compare_figures import write_compare_figures
-
-        figures = write_compare_figures(results, summaries, out)
-    print(compare_table(summaries))
+    figures = comparison.save(out, figures=not args.no_figures, overwrite=args.overwrite)
+    print(comparison.table())
     print(f"\nwrote {out / 'compare.json'} and {len(figures)} figure(s) in {out}")
-    return EXIT_DIVERGED if args.strict and any(s["diverged"] for s in summaries.values()) else 0
+    return EXIT_DIVERGED if args.strict and any(s["diverged"] for s in comparison.summaries.values()) else 0
 
 
 def _cmd_transmissibility(args) -> int:

@@ -20,6 +20,8 @@ FORBIDDEN = {
     "mslms.control": ("mujoco", "matplotlib", "viser"),
     "mslms.paper": ("mujoco", "matplotlib", "viser"),
     "mslms.testbed.scene": ("mujoco", "matplotlib", "viser"),
+    "mslms.testbed.identification_file": HEAVY,  # reading a run's identification back is NumPy only
+    "mslms.api": ("mujoco", "matplotlib", "viser"),  # they load when a scene runs or a figure is drawn
 }
 
 
