@@ -68,34 +68,12 @@ def _cmd_paper(args) -> int:
     return 0
 
 
-#: keys of [controller] that are not the algorithm's own parameters
-_CONTROLLER_SECTION_KEYS = {
-    "name",
-    "structure",
-    "limit_v",
-    "filtered_reference",
-    "reference_filter",
-    "isolate_sensors",
-    "tuning",
-}
-
-
 def _scene(args, controller: str | None = None):
-    """The scene with the ``--set`` overrides; with ``controller`` (``--controller``), switched to it, and the
-    ``controller.KEY`` overrides of algorithm parameters apply to that controller, not to the scene's."""
+    """The scene with the ``--set`` overrides and ``controller`` (``--controller``), routed by
+    :func:`mslms.testbed.scene.load_scene` (see :func:`~mslms.testbed.scene.scene_from_mapping` for the order)."""
     from .testbed.scene import load_scene
 
-    overrides = [parse_override(s) for s in args.set]
-    if controller is None:
-        scene = load_scene(args.scene, overrides)
-    else:
-
-        def own(key: str) -> bool:
-            section, _, name = key.partition(".")
-            return section == "controller" and name not in _CONTROLLER_SECTION_KEYS and "." not in name
-
-        scene = load_scene(args.scene, [(k, v) for k, v in overrides if not own(k)])
-        scene = scene.with_controller(controller, **{k.partition(".")[2]: v for k, v in overrides if own(k)})
+    scene = load_scene(args.scene, [parse_override(s) for s in args.set], controller)
     if getattr(args, "out", None) is not None:  # before any work: another scene's results are not mixed in
         from .core.atomic import check_output_scene
 
@@ -110,48 +88,30 @@ def _finish(summary: dict, args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .core.atomic import write_json
-    from .testbed.evaluate import summarize, tone_table
-    from .testbed.testbed import Testbed
+    from . import api
 
     scene = _scene(args, args.controller)
-    result = Testbed(scene).run(progress=not args.no_progress)
+    run = api.run(scene, progress=not args.no_progress)  # summarised: a run whose metrics fail writes nothing
     out = Path(args.out)
-    summary = summarize(result)  # first: a run whose metrics cannot be computed writes nothing
-    result.save(out)
-    write_json(out / "summary.json", summary)
-    figures = []
-    if not args.no_figures:
-        from .plots.run_figures import write_run_figures
-
-        figures = write_run_figures(result, summary, out)
-    print(tone_table(summary))
+    figures = run.save(out, figures=not args.no_figures, overwrite=args.overwrite)
+    print(run.table())
     print(f"\nwrote {out / 'result.npz'}, {out / 'summary.json'} and {len(figures)} figure(s) in {out}")
-    return _finish(summary, args)
+    return _finish(run.summary, args)
 
 
 def _cmd_compare(args) -> int:
-    from .core.atomic import write_json
-    from .testbed.evaluate import compare_table, summarize
-    from .testbed.testbed import Testbed
+    from . import api
 
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
     _check_workers(args)
-    base = Testbed(_scene(args))
-    results = base.compare(names, progress=not args.no_progress, workers=args.workers)
-    summaries = {name: summarize(r) for name, r in results.items()}
+    comparison = api.compare(_scene(args), names, progress=not args.no_progress, workers=args.workers)
     out = Path(args.out)
-    write_json(out / "compare.json", {"scene": base.scene.name, "controllers": summaries})
-    figures = []
-    if not args.no_figures:
-        from .plots.compare_figures import write_compare_figures
-
-        figures = write_compare_figures(results, summaries, out)
-    print(compare_table(summaries))
+    figures = comparison.save(out, figures=not args.no_figures, overwrite=args.overwrite)
+    print(comparison.table())
     print(f"\nwrote {out / 'compare.json'} and {len(figures)} figure(s) in {out}")
-    return EXIT_DIVERGED if args.strict and any(s["diverged"] for s in summaries.values()) else 0
+    return EXIT_DIVERGED if args.strict and any(s["diverged"] for s in comparison.summaries.values()) else 0
 
 
 def _cmd_transmissibility(args) -> int:
@@ -198,40 +158,13 @@ def _cmd_transmissibility(args) -> int:
 
 
 def _cmd_identify(args) -> int:
-    from .core.atomic import atomic_path, write_json
+    from .testbed.identification_file import write_identification
     from .testbed.testbed import Testbed
 
     scene = _scene(args)
     plant, ident, lin = Testbed(scene).identify_and_linearize()
     out = Path(args.out)
-    with atomic_path(out / "identification.npz") as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(
-            fh,
-            fir=ident.path.fir,
-            arx_a=ident.arx.a,
-            arx_b=ident.arx.b,
-            A=lin["A"],
-            B=lin["B"],
-            C=lin["C"],
-            D=lin["D"],
-            control_hz=ident.control_hz,
-            physics_hz=1.0 / plant.dt,
-        )
-    summary = {
-        "scene": scene.name,
-        "control_hz": ident.control_hz,
-        "fir_taps": ident.path.n_taps,
-        "arx_orders": [int(ident.arx.a.shape[0]), int(ident.arx.b.shape[0])],
-        "fir_fit_db": dict(zip(plant.error_names, ident.fir_fit_db.round(2).tolist(), strict=True)),
-        "arx_fit_db": dict(zip(plant.error_names, ident.arx_fit_db.round(2).tolist(), strict=True)),
-        "linearization": {
-            "max_abs_eig": lin["max_abs_eig"],
-            "stable": lin["max_abs_eig"] < 1.0,
-            "fit_db": dict(zip(plant.error_names, np.round(lin["fit_db"], 2).tolist(), strict=True)),
-            "modes": lin["modes"],
-        },
-    }
-    write_json(out / "identification.json", summary)
+    npz, js = write_identification(out, scene.name, plant, ident, lin)
     figures = []
     if not args.no_figures:
         from .plots.frf_figures import write_identification_figure
@@ -246,7 +179,7 @@ def _cmd_identify(args) -> int:
         f"linearisation: max |eig| = {lin['max_abs_eig']:.6f} ({stable}); modes (Hz): "
         + ", ".join(f"{m['freq_hz']:.1f}" for m in lin["modes"])
     )
-    print(f"\nwrote {out / 'identification.json'}, {out / 'identification.npz'} and {len(figures)} figure(s)")
+    print(f"\nwrote {js}, {npz} and {len(figures)} figure(s)")
     return 0
 
 
