@@ -34,10 +34,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import loop_analysis
 from .base import Controller, Params, pfield
 from .kernels.codes import FeedbackLaw, FeedforwardRule, Predictor
 from .lms import LMSParams
-from .loop_analysis import controller_feedback, spectral_radius
 from .mpsmc_design import (  # noqa: F401  (the designs, importable from here as before)
     MPSMCDesign,
     MPSMCLinesDesign,
@@ -154,7 +154,7 @@ class _MPSMCBase(Controller):
             sizes = {s: a.size for s, a in arrays.items() if s != "pc"}
             if any(self.kernel.section(s).size != n for s, n in sizes.items()):
                 raise ValueError("the redesigned error state has another size")
-            rho = spectral_radius(online, controller_feedback(self))
+            rho = loop_analysis.spectral_radius(online, loop_analysis.controller_feedback(self))
             if not rho < 1.0:
                 raise ValueError(f"predicted closed-loop spectral radius {rho:.4f} >= 1")
         except (ValueError, np.linalg.LinAlgError) as exc:
