@@ -141,7 +141,7 @@ def test_every_sensor_failed_stops_the_controller(plant):
     c = _armed(_ctrl(plant), d)
     _run(c, plant, r, d, fault)
     assert c.divergence is not None and c.divergence.index == 1000
-    assert c.divergence.reason == K.DIV_REASONS[7]
+    assert c.divergence.reason == K.DIVERGENCE_TEXT[K.DivergenceReason.ALL_SENSORS_ISOLATED]
 
 
 def test_without_the_screening_a_nan_stops_everything(plant):
@@ -153,14 +153,16 @@ def test_without_the_screening_a_nan_stops_everything(plant):
 
     c = _armed(_ctrl(plant, isolate=False), d)
     _run(c, plant, r, d, fault)
-    assert c.divergence is not None and c.divergence.reason == K.DIV_REASONS[1]
+    assert c.divergence is not None and c.divergence.reason == K.DIVERGENCE_TEXT[K.DivergenceReason.ERROR_NONFINITE]
 
 
 def test_a_divergence_is_not_taken_for_sensor_faults(plant):
     r, d = _signals(20000)
     c = _armed(_ctrl(plant, mu=3.0), d)
     _run(c, plant, r, d)
-    assert c.divergence is not None and c.divergence.reason != K.DIV_REASONS[7]
+    assert (
+        c.divergence is not None and c.divergence.reason != K.DIVERGENCE_TEXT[K.DivergenceReason.ALL_SENSORS_ISOLATED]
+    )
     assert not any(h["isolations"] for h in c.sensor_health())
 
 

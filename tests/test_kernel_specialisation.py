@@ -209,7 +209,7 @@ def test_divergence_on_the_specialised_loop(mode, why, k):
     fast, out = _both(make, r, d, fir, record_every=5, cuts=[0, 150, 151, N])
     assert fast.diverged
     div = fast.divergence
-    assert div.reason == K.DIV_REASONS[why]
+    assert div.reason == K.DIVERGENCE_TEXT[K.DivergenceReason(why)]
     if why in (1, 2, 4, 6):
         assert div.index == k
     after = div.index + 1

@@ -526,7 +526,7 @@ def test_nan_error_stops_the_controller_never_nan_drives(scheme, kw):
     y, _ = blk.run(r, d)
     assert c.diverged
     assert c.divergence.index == 300
-    assert c.divergence.reason == K.DIV_REASONS[1]
+    assert c.divergence.reason == K.DIVERGENCE_TEXT[K.DivergenceReason.ERROR_NONFINITE]
     assert np.all(np.isfinite(y))
     assert not np.any(y[301:])  # stopped: zero drive, no noise
     held = c.online_model().fir
@@ -537,7 +537,7 @@ def test_nan_error_stops_the_controller_never_nan_drives(scheme, kw):
         c2.update(np.zeros(L), r[k])
     before = c2.online_model().fir
     out = c2.update(np.array([np.nan, 0.0]), r[50])
-    assert c2.diverged and c2.divergence.reason == K.DIV_REASONS[1]
+    assert c2.diverged and c2.divergence.reason == K.DIVERGENCE_TEXT[K.DivergenceReason.ERROR_NONFINITE]
     assert np.all(out == 0.0)
     assert np.array_equal(c2.online_model().fir, before)
     assert np.all(c2.update(np.zeros(L), r[51]) == 0.0)
@@ -550,7 +550,7 @@ def test_runaway_model_stops_the_controller():
     c.kernel.section("sp")[:] = 1e200
     blk = Block(c, true)
     y, _ = blk.run(*signals(100, 0.0))
-    assert c.diverged and c.divergence.reason == K.DIV_REASONS[8]
+    assert c.diverged and c.divergence.reason == K.DIVERGENCE_TEXT[K.DivergenceReason.PATH_MODEL_NONFINITE]
     assert np.all(np.isfinite(y)) and not np.any(y[2:])
 
 

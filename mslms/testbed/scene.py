@@ -172,7 +172,7 @@ class ControllerSection:
     # identified path: the strut paths have well over 90 degrees of phase at the mesh tones
     filtered_reference: bool = True
     # how a filtered reference is formed: "fir" (the path model over the reference history) or "phasor" (the
-    # model's complex gain at each tachometer pair's frequency, mslms.control.kernels._phasor_reference:
+    # model's complex gain at each tachometer pair's frequency, mslms.control.kernels.phasor._phasor_reference:
     # needs reference.quadrature and a fixed model); applies to every controller that filters its reference
     reference_filter: str = "fir"
     # fault tolerance: a failed error sensor (non-finite, stuck, implausible) is isolated and the controller

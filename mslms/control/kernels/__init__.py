@@ -38,6 +38,3 @@ from .phasor import PHASOR_SPAN, _phasor_reference  # noqa: F401
 from .refit import RECORD_COST, REFIT_MAX_ITER, REFIT_MIN_RATIO, REFIT_TOL, _refit, _refit_slice  # noqa: F401
 from .refit_products import JUMP_RIDGE  # noqa: F401
 from .tick import adapt, output, path_step, update  # noqa: F401
-
-DIV_REASONS = {int(k): v for k, v in DIVERGENCE_TEXT.items()}  # noqa: F405
-SENSOR_REASONS = {int(k): v for k, v in SENSOR_ISOLATION_TEXT.items()}  # noqa: F405

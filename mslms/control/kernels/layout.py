@@ -192,20 +192,6 @@ O_FIRST_STATE = O_G2
 A_ISO, A_FS, A_SS, A_C, A_FSN, A_SSN = range(6)
 N_AH = 6
 
-#: the slots filled from a controller's parameters: (slot, parameter name, value when it has no such
-#: parameter, map from the parameter's value to the slot's); the other slots are limits, watchdog settings
-#: and watchdog state
-PARAM_SLOTS = (
-    (P_MU, "mu", 0.0, None),
-    (P_LEAK, "leakage", 0.0, None),
-    (P_ALPHA, "alpha", 1.0, None),
-    (P_GAIN, "gain", 0.0, None),
-    (P_EPS, "epsilon", 1.0, None),
-    (P_DELTA, "delta", 0.0, None),
-    (P_PMU, "predictor_mu", 0.0, None),
-    (P_UKEEP, "input_leak", 0.0, lambda leak: 1.0 - leak),
-)
-
 
 @_inline
 def _sec(ib, fb, s):
