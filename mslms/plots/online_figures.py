@@ -14,7 +14,7 @@ import numpy as np
 
 from ..testbed.change_metrics import RECOVERED_DB, tone_track
 from . import pyplot, save
-from .run_figures import figure_title
+from .titles import figure_title
 
 
 def write_plant_change_figure(result, summary: dict, path: Path) -> Path | None:

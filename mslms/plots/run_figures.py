@@ -14,6 +14,8 @@ import numpy as np
 from ..core.arrays import DiskArray, row_blocks, tail_rows
 from ..testbed.evaluate import steady_windows
 from . import pyplot, save
+from .online_figures import write_plant_change_figure
+from .titles import figure_title
 
 ACCEL_UNIT = "m/s²"
 _SWITCH_BEFORE_S = 0.1
@@ -131,19 +133,6 @@ def label_height_ratios(n_axes: int, levels: int) -> list[float]:
     data of every axes gets the same height."""
     data_frac_top = max(1.0 - 0.03 - _LEVEL_STEP * levels, 0.3)
     return [0.97 / data_frac_top] + [1.0] * (n_axes - 1)
-
-
-def figure_title(summary: dict, result=None) -> str:
-    scene = summary.get("scene") or (result.scene.get("scene", {}).get("name") if result is not None else "?")
-    ctrl = summary.get("controller") or (result.controller if result is not None else "?")
-    title = f"{scene}: controller {ctrl}"
-    if summary.get("diverged"):
-        div = summary.get("divergence") or {}
-        when = f"t = {div.get('time_s')} s"
-        if result is not None and result.divergence_index is not None:
-            when += f" of the run, {(result.divergence_index - result.n_off) / result.control_hz:.3f} s after switch-on"
-        title += f"  (DIVERGED at {when}: {div.get('reason')})"
-    return title
 
 
 def envelope(t: np.ndarray, x: np.ndarray, max_points: int = _MAX_TRACE_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -413,8 +402,6 @@ def write_run_figures(result, summary: dict, out_dir) -> list[Path]:
     -------
     list of Path, the files written, in the order above.
     """
-    from .online_figures import write_plant_change_figure
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures = [

@@ -18,20 +18,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..control import CONTROLLERS, ControlPath, model_based
+from ..control import CONTROLLERS, model_based
 from ..control import kernels as K
 from ..control import loop_analysis as la
 from ..control.mpsmc import line_set
 from ..metrics import tone_phasors
 from .evaluate import finite_or_none, lines_under_nyquist
+from .feedback_stability import PREDICTION_MODEL, identified_models
 from .scene import Scene
 from .testbed import Testbed, at_ticks
-
-#: the identified model the prediction is made on: the ARX model MPSMC is designed on.  Measured on
-#: gearbox_mesh and bench_strut it predicts every line within 0.5 dB where the loop is stable, while the FIR
-#: (64 / 512 taps, truncated before the lightly damped modes die out) misses by up to 15 dB and calls
-#: stable loops unstable (docs/loop-design.md)
-PREDICTION_MODEL = "arx"
 
 
 def mpsmc_controllers() -> list[str]:
@@ -216,10 +211,6 @@ def _fmt(v) -> str:
     return "n/a" if not np.isfinite(v) else f"{v:+.1f}"
 
 
-def _models(ident) -> dict:
-    return {"arx": ident.arx, "fir": ControlPath(fir=ident.path.fir)}
-
-
 def design_scene(
     scene: Scene, controller: str | None = None, auto_lam: bool = False, n_freq: int = 2049
 ) -> DesignReport:
@@ -241,7 +232,7 @@ def design_scene(
         scene = scene.with_controller(name)
     tb = Testbed(scene)
     ident = tb.identification
-    models = _models(ident)
+    models = identified_models(ident)
     fs = ident.control_hz
     tried = None
     if auto_lam:
@@ -308,17 +299,3 @@ def _auto_lam_scene(scene: Scene, name: str, ident, plant_model, fs: float):
         input_leak=p.input_leak,
     )
     return scene.with_controller(name, lam=pick.lam), pick.tried
-
-
-def unstable_feedback_warning(ctrl, ident) -> str | None:
-    """One line when ``ctrl`` has MPSMC feedback whose loop on the identified model is unstable, else None."""
-    if ctrl is None or ident is None or not la.has_mpsmc_feedback(ctrl):
-        return None
-    rho = la.spectral_radius(_models(ident)[PREDICTION_MODEL], la.controller_feedback(ctrl))
-    if rho < 1.0:
-        return None
-    first = ctrl.controllers[0] if hasattr(ctrl, "controllers") else ctrl
-    return (
-        f"warning: {first.name} feedback with lam={first.params.lam:g} is predicted UNSTABLE on the identified "
-        f"control path (closed-loop spectral radius {rho:.4f} >= 1); try `mslms design SCENE --auto-lam`"
-    )

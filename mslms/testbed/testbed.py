@@ -31,6 +31,7 @@ from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Ta
 from . import records
 from .change_metrics import line_labels
 from .faults import LoopFaults, faulted_paths
+from .feedback_stability import unstable_feedback_warning
 from .identify import PathIdentification, identify_control_path, linearization_check, reference_path
 from .loop import ClosedLoop
 from .online_track import OnlineTrack
@@ -625,8 +626,6 @@ def identify_scene(scene: Scene) -> PathIdentification:
 def _warn_unstable_feedback(ctrl, ident: PathIdentification | None) -> None:
     """One line on stderr when MPSMC feedback is predicted unstable on the identified model (poles only: cheap);
     the run goes on."""
-    from .design import unstable_feedback_warning
-
     msg = unstable_feedback_warning(ctrl, ident)
     if msg:
         print(f"mslms: {msg}", file=sys.stderr)
