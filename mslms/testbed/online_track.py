@@ -1,13 +1,13 @@
 """What a run records of online control-path identification, and what it is measured against.
 
-During the on window the testbed stops the loop every ``SNAPSHOT_S`` and keeps the model identified online
-so far and the controller's online state (noise level, the model's estimate of the noise at the sensors,
-the modelling and control errors against their floors); every ``refresh_s`` it asks the controller to
-redesign its model-based parts (MPSMC's gains, the sliding-mode direction) from the online model.  After
-the run each snapshot is compared with the true path of the plant as it was then: a 4096-tap response
-measured offline (its impulse response, :func:`~mslms.testbed.identify.reference_path`) on the scene's plant,
-and again on the plant with the changes applied, settled anew, with the actuator faults active then
-(:func:`~mslms.testbed.faults.faulted_paths`).
+During the on window the run session (:class:`~mslms.testbed.session.RunSession`) stops the loop every
+``SNAPSHOT_S`` and, after supervising the actuators and redesigning the model-based parts when due, keeps the
+model identified online so far and the controller's online state (noise level, the model's estimate of the
+noise at the sensors, the modelling and control errors against their floors), with what the supervisor and
+the redesign did.  After the run each snapshot is compared with the true path of the plant as it was then: a
+4096-tap response measured offline (its impulse response, :func:`~mslms.testbed.identify.reference_path`) on
+the scene's plant, and again on the plant with the changes applied, settled anew, with the actuator faults
+active then (:func:`~mslms.testbed.faults.faulted_paths`).
 """
 
 from __future__ import annotations
@@ -22,26 +22,19 @@ SNAPSHOT_S = 0.05  # model snapshots per second: 20 (a 64-tap 4 x 4 model is 8 K
 
 
 class OnlineTrack:
-    """Snapshots of a controller's online identification during a run.
+    """Snapshots of a controller's online identification during a run, kept in the order the session's hook
+    takes them at a boundary: :meth:`supervised`, :meth:`refreshed` (when a redesign was due), :meth:`snapshot`.
 
     Parameters
     ----------
     ctrl : Controller
         Built with online identification (``ctrl.online.on``).
     control_hz : float
-    n_off : int
-        Control samples before switch-on (snapshot times are counted from the start of the excited run).
-    refresh_s : float
-        Seconds between two redesigns of the model-based parts.
     """
 
-    def __init__(self, ctrl, control_hz: float, n_off: int, refresh_s: float):
+    def __init__(self, ctrl, control_hz: float):
         self.ctrl = ctrl
         self.control_hz = control_hz
-        self.n_off = n_off
-        self.snapshot_ticks = max(1, round(SNAPSHOT_S * control_hz))
-        self.refresh_ticks = max(1, round(refresh_s * control_hz))
-        self._next_refresh = n_off + self.refresh_ticks
         self.ticks: list[int] = []
         self.models: list[np.ndarray] = []
         self.status: list[dict] = []
@@ -51,18 +44,20 @@ class OnlineTrack:
         self.actuator_events: list[tuple[int, int, str]] = []  # (tick, actuator, "isolate" | "restore")
         self.gains: list[list[float]] = []
 
-    def after(self, tick: int, shaft_hz: float) -> None:
-        """The loop has run up to (not including) global tick ``tick``: supervise the actuators, snapshot,
-        and redesign when due."""
-        self.actuator_events += [(tick, m, what) for m, what in self.ctrl.supervise_actuators()]
+    def supervised(self, tick: int, events: list[tuple[int, str]]) -> None:
+        """The actuator supervisor's decisions ((actuator, "isolate" | "restore")) at global tick ``tick``, and
+        every actuator's path level and gain after them."""
+        self.actuator_events += [(tick, m, what) for m, what in events]
         self.gains.append([(h["level_db"], h["gain"]) for h in self.ctrl.actuator_health()])
-        if tick >= self._next_refresh and not self.ctrl.diverged:
-            outcome = self.ctrl.refresh_from_online()
-            if outcome is not None:
-                self.refreshes.append((tick, outcome))
-            self._next_refresh += self.refresh_ticks * max(
-                1, math.ceil((tick - self._next_refresh + 1) / self.refresh_ticks)
-            )
+
+    def refreshed(self, tick: int, outcome: str | None) -> None:
+        """The outcome of a redesign at ``tick`` (None: nothing to redesign)."""
+        if outcome is not None:
+            self.refreshes.append((tick, outcome))
+
+    def snapshot(self, tick: int, shaft_hz: float) -> None:
+        """The loop has run up to (not including) global tick ``tick`` at shaft speed ``shaft_hz`` (Hz): keep the
+        online model and status."""
         self.ticks.append(tick)
         self.models.append(self.ctrl.online_model().fir)
         status = self.ctrl.online_status()

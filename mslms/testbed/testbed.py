@@ -10,7 +10,6 @@ meet only in :class:`~mslms.testbed.loop.ClosedLoop`.
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import shutil
@@ -34,13 +33,12 @@ from .faults import LoopFaults, faulted_paths
 from .feedback_stability import unstable_feedback_warning
 from .identify import PathIdentification, identify_control_path, linearization_check, reference_path
 from .loop import ClosedLoop
-from .online_track import OnlineTrack
 from .records import RunRecords
 from .results import SimResult
 from .scene import Scene, SceneError
+from .session import Block, RunSession
 
 _WEIGHT_RECORDS_PER_S = 200  # weight snapshots per simulated second (weights are small but many)
-_CHUNK_TICKS = 4096  # ticks per loop call: bounds the generated inputs, keeps Ctrl-C and the progress bar live
 
 
 def at_ticks(x: np.ndarray, divider: int) -> np.ndarray:
@@ -252,21 +250,45 @@ class Testbed:
         return {"lines_hz": tuple(lines), "feedforward_hz": tuple(ff), "fs_hz": float(control_hz)}
 
     # ---- runs ------------------------------------------------------------------------------------------
+    def session(self, shadow: bool = False, record_online: bool = False, notify=None) -> RunSession:
+        """A run session (:class:`~mslms.testbed.session.RunSession`) on a new plant of the scene, settled, in
+        its loop with the scene's faults, with the scene's excitation and every plant change of the scene (its
+        target checked now, before any work; :meth:`RunSession.end_at` drops those past a run's end).
+
+        Parameters
+        ----------
+        shadow : bool
+            Follow the loop with an uncontrolled copy of the plant on the same excitation, without the faults
+            (the 3D view's live control-off baseline); the plant changes are made to it too.
+        record_online : bool
+            Keep the online model's snapshots (a run's ``online`` record).
+        notify : callable, optional
+            Called with one line per plant change made and actuator isolated or taken back.
+        """
+        plant = self.plant()
+        loop = self.loop(plant, faults=True)
+        control_hz = (1.0 / plant.dt) / self.scene.sim.control_divider
+        changes = self._change_ticks(plant, control_hz, sys.maxsize)
+        followers = [self.loop(self.plant())] if shadow else []
+        gen = self.excitation(1.0 / plant.dt)
+        return RunSession(self, loop, gen, changes, followers, record_online=record_online, notify=notify)
+
     def run(self, progress: bool = False, stop=None) -> SimResult:
         """Settle, identify (nominal plant), control-off baseline, control on; the scene's controller.
 
-        The excitation, references and sensor noise are generated chunk by chunk (``_CHUNK_TICKS``): what a
-        run holds in memory is its control-rate records, not the physics-rate inputs.  ``stop`` (a
-        ``threading.Event``), once set, ends the run at its next chunk with :class:`RunStopped` (what a
-        Ctrl-C does to a run on another thread, which cannot receive the signal itself).
+        The excitation, references and sensor noise are generated block by block
+        (:attr:`RunSession.BLOCK_TICKS`): what a run holds in memory is its control-rate records, not the
+        physics-rate inputs.  ``stop`` (a ``threading.Event``), once set, ends the run at its next block with
+        :class:`RunStopped` (what a Ctrl-C does to a run on another thread, which cannot receive the signal
+        itself).
         """
         t_wall = time.perf_counter()
         s = self.scene.sim
-        plant = self.plant()
+        sess = self.session(record_online=True)  # the plant changes' targets are checked here, before any work
+        plant, loop = sess.plant, sess.loop
         physics_hz = 1.0 / plant.dt
         div = s.control_divider
         control_hz = physics_hz / div
-        loop = self.loop(plant, faults=True)
         n_off, n_on = round(s.off_s * control_hz), round(s.on_s * control_hz)
         if n_off < 2 or n_on < 2:
             raise SceneError(
@@ -275,10 +297,11 @@ class Testbed:
             )
         self._check_windows(n_off, n_on, control_hz)
         _check_memory(self.scene, plant, self.n_refs, n_off + n_on)
-        changes = self._change_ticks(plant, control_hz, n_off + n_on)  # targets checked before any work
-        ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
-        gen = self.excitation(physics_hz)
         n = n_off + n_on
+        sess.end_at(n)
+        changes = sess.changes
+        ident = self.identification if self.scene.controller.name != "off" else self._ident[0]
+        gen = sess.gen
         ctrl = self.controller(plant.drive_limits)
         every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
         rec = RunRecords(n, plant, self.n_refs, s.record_divider, ctrl, n_on, every)
@@ -292,26 +315,18 @@ class Testbed:
             from tqdm import tqdm
 
             bar = tqdm(total=n, unit="tick", desc=f"{self.scene.name}: {self.scene.controller.name}", leave=False)
-        prog = _Progress(bar, total=n, label=f"{self.scene.name}: {self.scene.controller.name}", stop=stop)
+        sess.on_block = _Progress(bar, total=n, label=f"{self.scene.name}: {self.scene.controller.name}", stop=stop)
+        sess.record_divider, sess.weights_every = s.record_divider, every
         loop.reset()
         t_loop = time.perf_counter()
         try:
-            for k0, m in _chunks(0, n_off, changes):
-                self._apply_changes(changes, k0, loop)
-                self._chunk(loop, gen, rec, k0, m, None, s.record_divider, prog, 0, 0)
-            if ctrl is not None:  # the watchdog's reference: the control-off error level (second half of the window)
-                e_off = rec.error_rows(n_off // 2, n_off)
-                per_sensor = np.maximum(np.mean(e_off**2, axis=0), 1e-300)
-                ctrl.arm_watchdog(max(float(np.mean(e_off**2)), 1e-300), per_sensor)
-            track = None
-            if ctrl is not None and ctrl.online.on:
-                track = OnlineTrack(ctrl, control_hz, n_off, self.scene.controller.online_refresh_s)
-            step = track.snapshot_ticks if track is not None else None
-            for k0, m in _chunks(n_off, n, changes, step):
-                self._apply_changes(changes, k0, loop)
-                shaft = self._chunk(loop, gen, rec, k0, m, ctrl, s.record_divider, prog, every, n_off)
-                if track is not None:
-                    track.after(k0 + m, shaft)
+            for block in sess.advance(n_off):
+                self._chunk(sess, rec, block)
+            # the watchdog's reference: the control-off error level (second half of the window)
+            sess.switch_on(ctrl, rec.error_rows(n_off // 2, n_off) if ctrl is not None else None)
+            for block in sess.advance(n_on):
+                self._chunk(sess, rec, block)
+            sess.between_blocks()  # the last snapshot, at the end of the run
             if ctrl is not None and n_on % every:  # the last snapshot: the weights at the end of the run
                 rec.add_weights(np.ravel(ctrl.weights)[None, :], np.array([n - 1], dtype=np.int64))
             rec.finish()
@@ -323,8 +338,8 @@ class Testbed:
                 bar.close()
         loop_wall_s = time.perf_counter() - t_loop
         online = None
-        if track is not None:
-            online = track.finish(
+        if sess.track is not None:
+            online = sess.track.finish(
                 faulted_paths(self.true_paths(changes), loop.faults, n),
                 self.tachometer().orders,
                 self._order_labels(gen),
@@ -436,15 +451,6 @@ class Testbed:
                 out.append((k, c))
         return out
 
-    @staticmethod
-    def _apply_changes(changes: list, k0: int, loop: ClosedLoop) -> None:
-        """The changes due at tick ``k0`` (chunks are split there), applied between two ticks."""
-        due = [c for k, c in changes if k == k0]
-        for c in due:
-            loop.plant.apply_change(c.what, c.target, c.scale)
-        if due:
-            loop.refresh_model()
-
     def _check_windows(self, n_off: int, n_on: int, control_hz: float) -> None:
         """Before anything runs: the attenuation windows (half the shorter of the two windows, see
         :func:`~mslms.testbed.evaluate.steady_windows`) must hold a whole shaft revolution."""
@@ -460,27 +466,12 @@ class Testbed:
                 f"{slowest:g} Hz shaft speed)"
             )
 
-    def _chunk(self, loop, gen, rec, k0, m, ctrl, record_divider, prog, every, origin) -> None:
-        """Ticks k0 .. k0 + m: generate their excitation and references, run them, record."""
+    def _chunk(self, sess: RunSession, rec: RunRecords, block: Block) -> None:
+        """One block of a run: its physics checked, recorded."""
         div = self.scene.sim.control_divider
-        block = gen.next(m * div)
-        reference = self.references(block.shaft_angle_rad) if ctrl is not None else None
-        seg = loop.run(
-            m,
-            excitation=self.excitation_input(loop.plant, block.force_n),
-            reference=reference,
-            controller=ctrl,
-            record_divider=record_divider,
-            on_block=prog,
-            weights_every=every,
-            weights_origin=origin,
-        )
-        if reference is None:
-            reference = self.references(block.shaft_angle_rad)
-        _check_physics(loop.plant, k0, m, loop.control_hz)
-        shaft = at_ticks(block.shaft_hz, div)
-        rec.add(k0, seg, reference, at_ticks(block.force_n, div), shaft)
-        return float(shaft[-1])
+        _check_physics(sess.plant, block.k0, block.m, sess.loop.control_hz)
+        shaft = at_ticks(block.mesh.shaft_hz, div)
+        rec.add(block.k0, block.record, block.reference, at_ticks(block.mesh.force_n, div), shaft)
 
     def _warn_fixed_lines(self) -> None:
         """One line on stderr when a controller predicts fixed lines in a scene whose shaft speed changes."""
@@ -647,7 +638,7 @@ class _Progress:
     t0: float = 0.0
     announced: bool = False
 
-    stop: object = None  # a threading.Event: when set, the run stops at its next chunk (RunStopped)
+    stop: object = None  # a threading.Event: when set, the run stops at its next block (RunStopped)
 
     ESTIMATE_AFTER_S = 2.0
     LONG_S = 60.0
@@ -678,17 +669,3 @@ def _duration(seconds: float) -> str:
     if seconds < 7200:
         return f"{seconds / 60:.0f} min"
     return f"{seconds / 3600:.1f} h"
-
-
-def _chunks(start: int, stop: int, changes=(), step: int | None = None):
-    """(first tick, ticks) of the loop calls covering ticks start .. stop, split at the ticks of ``changes``
-    ((tick, change) pairs) so that a change is applied between two calls, and every ``step`` ticks from
-    ``start`` when given (online identification snapshots)."""
-    cuts = {k for k, _ in changes if start < k < stop}
-    if step:
-        cuts |= set(range(start + step, stop, step))
-    cuts = sorted(cuts)
-    edges = [start, *cuts, stop]
-    for a, b in itertools.pairwise(edges):
-        for k0 in range(a, b, _CHUNK_TICKS):
-            yield k0, min(_CHUNK_TICKS, b - k0)

@@ -1,10 +1,11 @@
 """The live simulation behind the viewer: its own thread, commands in, snapshots out.
 
-:class:`LiveSim` owns the plant, the closed loop, the gear-mesh generator, the tachometer and the
-controller, all from one :class:`mslms.testbed.testbed.Testbed` (control path identified once at start).
-It runs chunks of ``chunk_s`` simulated seconds (10 ms by default) through :meth:`ClosedLoop.run`, and a
-second, uncontrolled copy of the plant (the *shadow*) on exactly the same excitation: the control-off
-baseline is therefore always the one for the current shaft speed, amplitude and sidebands.
+:class:`LiveSim` drives a run session (:class:`mslms.testbed.session.RunSession`, from one
+:class:`mslms.testbed.testbed.Testbed`; control path identified once at start) as a run does: the plant, the
+closed loop, the gear-mesh generator and the controller are the session's.  It runs chunks of ``chunk_s``
+simulated seconds (10 ms by default), and a second, uncontrolled copy of the plant (the *shadow*, the
+session's follower) on exactly the same excitation: the control-off baseline is therefore always the one for
+the current shaft speed, amplitude and sidebands.
 
 Between chunks it applies the queued commands (:meth:`LiveSim.command`):
 
@@ -15,17 +16,21 @@ factor), ``paused`` (bool).
 A command that fails (an out-of-range parameter, a shaft speed past Nyquist) leaves the old setting and
 puts the reason in ``Snapshot.message``; an exception in a chunk turns control off and is reported the
 same way; the thread keeps running.  After each chunk a :class:`Snapshot` (immutable numpy copies) is
-published for the drawing thread (:meth:`LiveSim.snapshot`).  With online path identification it also does
-what a run does between its blocks: the actuator supervisor every ``SNAPSHOT_S`` (an actuator whose path is
-gone is isolated, one that comes back taken back) and the model-based redesign every ``online_refresh_s``.
-The scene's plant changes (``[changes.NAME]``) are made at their ``at_s``, counted from the start of the live
-run, at the first chunk boundary from then, to the plant and its shadow alike.
+published for the drawing thread (:meth:`LiveSim.snapshot`).
+
+What a run does between its blocks the session does here, at the same ticks (counted from the start of the
+live run, or its reset, and from switch-on): with online path identification the actuator supervisor every
+``SNAPSHOT_S`` (an actuator whose path is gone is isolated, one that comes back taken back) and the model-based
+redesign every ``online_refresh_s``; the scene's plant changes (``[changes.NAME]``) at their ``at_s``, to the
+plant and its shadow alike.  A controller switched on is armed as a run arms it, from the control-off error
+(the shadow's last ``SPECTRUM_N`` samples; the controlled plant's without a shadow), per sensor included: the
+sensor health screening isolates one implausibly loud sensor instead of the watchdog stopping the controller.
+Until that many samples exist (the start, a reset) the watchdog takes its own level and the screening waits.
 """
 
 from __future__ import annotations
 
 import queue
-import sys
 import threading
 import time
 import traceback
@@ -35,7 +40,6 @@ import mujoco
 import numpy as np
 
 from ..metrics import tone_amplitudes
-from ..testbed.online_track import SNAPSHOT_S
 from ..testbed.scene import Scene, SceneError
 
 SPECTRUM_N = 2048  # control samples per spectrum / tone estimate (0.2 s at 10 kHz)
@@ -174,18 +178,20 @@ class LiveSim:
 
         self.scene = scene
         self.testbed = Testbed(scene, identification)
-        self.plant = self.testbed.plant()
+        self.message = ""
+        self.session = self.testbed.session(shadow=shadow, notify=self._note)
+        self.plant = self.session.plant
         self.model = self.plant.model
-        self.loop = self.testbed.loop(self.plant, faults=True)
+        self.loop = self.session.loop
         self.shadow = None
         if shadow:
-            self.shadow_plant = self.testbed.plant()
-            self.shadow = self.testbed.loop(self.shadow_plant)
+            self.shadow = self.session.followers[0]
+            self.shadow_plant = self.shadow.plant
         self.ident = self.testbed.identification
         self.physics_hz = 1.0 / self.plant.dt
         self.div = scene.sim.control_divider
         self.control_hz = self.physics_hz / self.div
-        self.gen = self.testbed.excitation(self.physics_hz)
+        self.gen = self.session.gen
         self.tach = self.testbed.tachometer()
         self.n_refs = self.testbed.n_refs
         self.chunk_ticks = max(1, round(chunk_s * self.control_hz))
@@ -213,14 +219,8 @@ class LiveSim:
         self.online: bool | None = None  # online identification switched by the user (None: as the scene says)
         self.paused = False
         self.speed = 1.0
-        self.message = ""
-        self._ticks = 0
         self._chunks = 0
-        # the scene's plant changes, each made once at the first chunk boundary at or after its at_s (counted
-        # from the start of the live run) to both plants: the shadow stays the current plant's baseline
-        self._changes = self.testbed._change_ticks(self.plant, self.control_hz, sys.maxsize)  # a run's rule
-        self._changed: set[str] = set()
-        self._since_check = self._since_refresh = 0  # control ticks since the supervisor, the redesign ran
+        self._arm_pending = False  # a controller switched on waits for the control-off samples to arm it
         self._rtf = 0.0
         self._capacity = 0.0
         self._published = 0.0
@@ -291,6 +291,10 @@ class LiveSim:
         return self.snapshot()
 
     # ---- thread --------------------------------------------------------------------------------------
+    @property
+    def _ticks(self) -> int:
+        return self.session.tick
+
     def _run(self) -> None:
         anchor_wall, anchor_sim, last_speed = time.perf_counter(), self._ticks, self.speed
         rtf_wall, rtf_ticks = anchor_wall, self._ticks
@@ -300,6 +304,7 @@ class LiveSim:
                 self.step(publish=False)
             except Exception as exc:  # never let the thread die: report, control off, carry on
                 self.ctrl, self.enabled = None, False
+                self._switch()
                 self.message = f"simulation error, control off: {exc!r}"
                 traceback.print_exc()
                 self._publish()
@@ -348,7 +353,7 @@ class LiveSim:
             self.enabled = bool(value)
             if self.ctrl is not None and self.enabled:
                 self.ctrl.reset()
-                self._arm()
+            self._switch()
             self.message = f"control {'on' if self.enabled else 'off'}"
         elif name == "online":
             self.online = bool(value)
@@ -388,6 +393,7 @@ class LiveSim:
             raise ValueError(f"unknown controller {name!r}")
         if name == "off":
             self.ctrl, self._name = None, "off"
+            self._switch()
             self.message = "controller off"
             return
         keep = name == self.scene.controller.name and not params
@@ -400,47 +406,41 @@ class LiveSim:
             ctrl.set_online_active(self.online if self.online is not None else scene_on)
         self.ctrl, self._name = ctrl, name
         self.params[name] = dict(params)
-        self._arm()
+        self._switch()
         self.message = f"controller {name}" + (f" {params}" if params else "")
 
+    def _switch(self) -> None:
+        """The session drives the built controller from this tick while control is enabled (armed as a run
+        arms it, see :meth:`_arm`), none otherwise."""
+        if self.ctrl is not None and self.enabled:
+            self.session.switch_on(self.ctrl)
+            self._arm()
+        else:
+            self.session.switch_off()
+            self._arm_pending = False
+
     def _arm(self) -> None:
-        if self.ctrl is None:
-            return
-        ref = self._err_off if self.shadow is not None and self._err_off.filled else self._err
-        x = ref.last(SPECTRUM_N)
-        ms = float(np.mean(x**2)) if x.size else 0.0
-        if ms > 0:
-            self.ctrl.arm_watchdog(ms)
+        """Arm the controller switched on with the control-off error level, overall and per sensor, from the
+        last ``SPECTRUM_N`` samples of the shadow (of the controlled plant without one); until there are that
+        many, again after each chunk."""
+        ref = self._err_off if self.shadow is not None else self._err
+        self._arm_pending = self.session.ctrl is not None and ref.filled < SPECTRUM_N
+        if self.session.ctrl is not None and not self._arm_pending:
+            self.session.arm(ref.last(SPECTRUM_N))
 
     def _reset(self) -> None:
-        for plant, loop in self._plants():
-            plant.set_state(plant.settled_state)
-            plant.data.ctrl[:] = 0.0
-            loop.reset()
-        self.gen.reset()
+        self.session.reset()
         if self.ctrl is not None:
             self.ctrl.reset()
         for r in (self._err, self._err_off, self._mon, self._mon_off, self._drv):
             r.clear()
-        self._ticks = 0
-        self.message = "reset" + (" (the plant changes made stay made)" if self._changed else "")
+        self._switch()
+        self.message = "reset" + (" (the plant changes made stay made)" if self.session.made else "")
 
     # ---- simulation ----------------------------------------------------------------------------------
-    def _plants(self):
-        """(plant, loop) of the controlled plant and, when there is one, of its shadow."""
-        yield self.plant, self.loop
-        if self.shadow is not None:
-            yield self.shadow_plant, self.shadow
-
-    def _make_changes(self) -> None:
-        for k, c in self._changes:
-            if c.name in self._changed or self._ticks < k:
-                continue
-            for plant, loop in self._plants():
-                plant.apply_change(c.what, c.target, c.scale)
-                loop.refresh_model()
-            self._changed.add(c.name)
-            self.message = f"plant change {c.name}: {c.what} of {c.target or 'all'} x{c.scale:g} at {self.t_s:.2f} s"
+    def _note(self, line: str) -> None:
+        """What the session did between two blocks (a plant change, an actuator isolated), for the status."""
+        self.message = line
 
     @property
     def t_s(self) -> float:
@@ -448,44 +448,25 @@ class LiveSim:
         return self._ticks / self.control_hz
 
     def _chunk(self) -> None:
-        self._make_changes()
-        n, div = self.chunk_ticks, self.div
-        block = self.gen.next(n * div)
-        exc = self.testbed.excitation_input(self.plant, block.force_n)
-        ref = self.testbed.references(block.shaft_angle_rad)
-        ctrl = self.ctrl if self.enabled else None
-        rec = self.loop.run(n, excitation=exc, reference=ref, controller=ctrl)
+        for block in self.session.advance(self.chunk_ticks):
+            rec = block.record
+            self._err.push(np.nan_to_num(rec.error))
+            self._mon.push(np.nan_to_num(rec.monitor))
+            self._drv.push(rec.drive)
+            if block.followers:
+                off = block.followers[0]
+                self._err_off.push(off.error)
+                self._mon_off.push(off.monitor)
         d = self.plant.data
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             self.plant.set_state(self.plant.settled_state)
             self.loop.reset()
             self.enabled = False
+            self._switch()
             self.message = "plant state became non-finite: state reset, control off"
-        self._err.push(np.nan_to_num(rec.error))
-        self._mon.push(np.nan_to_num(rec.monitor))
-        self._drv.push(rec.drive)
-        if self.shadow is not None:
-            off = self.shadow.run(n, excitation=exc)
-            self._err_off.push(off.error)
-            self._mon_off.push(off.monitor)
-        self._ticks += n
         self._chunks += 1
-        if ctrl is not None and ctrl.online.on:
-            self._supervise(n)
-
-    def _supervise(self, n: int) -> None:
-        """The online model's consumers between chunks, at the rates of a run (actuators, redesign)."""
-        self._since_check += n
-        self._since_refresh += n
-        if self._since_check >= SNAPSHOT_S * self.control_hz:
-            self._since_check = 0
-            for m, what in self.ctrl.supervise_actuators():
-                name = self.plant.actuator_names[m]
-                self.message = f"actuator {name} {'isolated' if what == 'isolate' else 'taken back'}"
-        if self._since_refresh >= self.scene.controller.online_refresh_s * self.control_hz:
-            self._since_refresh = 0
-            if not self.ctrl.diverged:
-                self.ctrl.refresh_from_online()
+        if self._arm_pending:
+            self._arm()
 
     def _tendon_sites(self) -> list[tuple[int, ...]]:
         from .convert import tendon_specs
