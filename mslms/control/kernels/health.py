@@ -32,7 +32,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "21171e2958df708c"
+KERNELS_DIGEST = "ff598d095fd04b14"
 
 
 @_inline

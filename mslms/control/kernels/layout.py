@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "21171e2958df708c"
+KERNELS_DIGEST = "ff598d095fd04b14"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------

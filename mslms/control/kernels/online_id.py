@@ -71,7 +71,7 @@ from .noise import _gauss
 from .refit import REFIT_MIN_RATIO, _refit_slice
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "21171e2958df708c"
+KERNELS_DIGEST = "ff598d095fd04b14"
 
 
 @_inline

@@ -26,7 +26,7 @@ from .layout import (
 from .tick import _diverge
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "21171e2958df708c"
+KERNELS_DIGEST = "ff598d095fd04b14"
 
 
 @_inline
