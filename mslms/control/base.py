@@ -20,6 +20,7 @@ import numpy as np
 
 from ..core.validation import check_array, check_float, check_int
 from .actuator_health import ActuatorHealth, decide, path_gains
+from .kernels import tick as _tick
 from .kernels.buffers import KernelBuffers
 from .kernels.codes import DivergenceReason, FeedbackLaw, FeedforwardRule, OnlineScheme, Predictor
 from .online import OnlinePath, resized_fir
@@ -320,6 +321,8 @@ class Controller:
             k.set_online_settings(self.online.settings())
             self._reset_online()
         k.write(design)
+        # the streaming calls pass the buffers straight to the compiled entry points: no Python layer between
+        self._ibuf, self._fbuf = k.ib, k.fb
         self._y = np.zeros(M)
         self._rshape = (R,)
         self._eshape = (L,)
@@ -329,14 +332,14 @@ class Controller:
         """Drive (M,) for reference sample ``r`` (R,)."""
         if r.__class__ is not np.ndarray or r.dtype is not _F64 or r.shape != self._rshape:
             r = _coerce("r", r, self._rshape)
-        self.kernel.output(r, self._y)
+        _tick.output(self._ibuf, self._fbuf, r, self._y)
         return self._y.copy()
 
     def adapt(self, e) -> None:
         """Adapt with the error (L,) measured after the last drive."""
         if e.__class__ is not np.ndarray or e.dtype is not _F64 or e.shape != self._eshape:
             e = _coerce("e", e, self._eshape)
-        self.kernel.adapt(e)
+        _tick.adapt(self._ibuf, self._fbuf, e)
 
     def update(self, e, r, out: np.ndarray | None = None) -> np.ndarray:
         """Fused closed-loop tick: ``adapt(e)`` then ``output(r)``.
@@ -349,11 +352,11 @@ class Controller:
         if r.__class__ is not np.ndarray or r.dtype is not _F64 or r.shape != self._rshape:
             r = _coerce("r", r, self._rshape)
         if out is None:
-            self.kernel.update(e, r, self._y)
+            _tick.update(self._ibuf, self._fbuf, e, r, self._y)
             return self._y.copy()
         if out.__class__ is not np.ndarray or out.dtype is not _F64 or out.shape != self._y.shape:
             raise ValueError(f"out must be a float64 array of shape {self._y.shape}")
-        self.kernel.update(e, r, out)
+        _tick.update(self._ibuf, self._fbuf, e, r, out)
         return out
 
     def tick_kernel(self):

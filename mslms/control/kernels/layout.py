@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ff598d095fd04b14"
+KERNELS_DIGEST = "6ce424c0fcc14f43"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -35,58 +35,58 @@ I_OFF = 31  # offsets of the float sections start here
 
 # ---- float sections ------------------------------------------------------------------------------------
 #: The controller's state as typed views of ``fb``, one field per float section, in section order (the
-#: section constants S_* below are the field indices).  Shapes: :func:`_shapes`, the one layout definition.
+#: section constants S_* below are the field indices); [module]: the concern that writes it.  Shapes: :func:`_shapes`, the one layout definition.
 State = namedtuple(
     "State",
     [
-        "par",  # parameters and watchdog state (N_PAR,)
-        "w",  # adaptive weights (M, R, T)
-        "rbuf",  # reference history (R, H)
-        "xf",  # filtered-reference history (L, M, R, T), filtered-x only
-        "sp",  # path model FIR (L, M, Ls), filtered-x only
-        "eprev",  # last error (L,)
-        "y",  # drive (M,)
-        "yff",  # feedforward part (M,)
-        "yfb",  # feedback part (M,)
-        "sat",  # saturation flags (M,)
-        "gam",  # sliding-mode direction (M, L)
-        "s",  # sliding surface (L,)
-        "E",  # MPSMC error state (n,); the parallel model's state X with predictor "lines"
-        "Eold",  # the previous error state (n,)
-        "U",  # MPSMC input of the last tick (M,)
-        "Kz",  # eq. 24 gain rows on [E; U] (M, n + M)
-        "Kd",  # eq. 24 gain rows on the held disturbance (M, n)
-        "A",  # error-state model (n, n)
-        "B",  # (n, M)
-        "dh",  # lumped disturbance estimate (n,), or the sensor disturbance (L,) with "lines"
-        "Kp",  # gains on a predicted disturbance sequence (M, N, L)
-        "pc",  # AR predictor coefficients (L, p)
-        "px",  # AR predictor history and horizon (L, N + p)
-        "Kx",  # "lines": model-state gain (M, n)
-        "Kdx",  # "lines": oscillator-state gain (M, L, 2K)
-        "ocs",  # "lines": cos, sin of each line's rotation per sample (K, 2)
-        "okg",  # "lines": steady-state Kalman gain (2K,)
-        "xo",  # "lines": oscillator prior (L, 2K)
-        "xfo",  # "lines": its filtered estimate (L, 2K)
-        "hl",  # sensor health, one row per sensor (L, N_HL), health monitoring only
-        "ec",  # the error as adapted on: isolated sensors read 0 (L,), health monitoring only
-        "vh",  # auxiliary noise history (M, Ls), online identification only
-        "hw",  # cancelling filter on the reference (L, R, Th), "cleaned" online identification only
-        "eo",  # the error less the model's estimate of the noise in it (L,), online identification only
-        "os",  # online identification settings and state (N_OS,)
-        "ah",  # actuator health, one row per actuator (M, N_AH), online identification only
-        "ow",  # the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
+        "par",  # [tick, health] parameters and watchdog state (N_PAR,)
+        "w",  # [feedforward] adaptive weights (M, R, T)
+        "rbuf",  # [tick] reference history (R, H)
+        "xf",  # [feedforward, phasor] filtered-reference history (L, M, R, T), filtered-x only
+        "sp",  # [online_id (fixed otherwise)] path model FIR (L, M, Ls), filtered-x only
+        "eprev",  # [tick] last error (L,)
+        "y",  # [actuators] drive (M,)
+        "yff",  # [feedforward] feedforward part (M,)
+        "yfb",  # [smc, mpsmc] feedback part (M,)
+        "sat",  # [actuators] saturation flags (M,)
+        "gam",  # [smc] sliding-mode direction (M, L)
+        "s",  # [smc] sliding surface (L,)
+        "E",  # [mpsmc] MPSMC error state (n,); the parallel model's state X with predictor "lines"
+        "Eold",  # [mpsmc] the previous error state (n,)
+        "U",  # [mpsmc] MPSMC input of the last tick (M,)
+        "Kz",  # [mpsmc] eq. 24 gain rows on [E; U] (M, n + M)
+        "Kd",  # [mpsmc] eq. 24 gain rows on the held disturbance (M, n)
+        "A",  # [mpsmc] error-state model (n, n)
+        "B",  # [mpsmc] (n, M)
+        "dh",  # [mpsmc] lumped disturbance estimate (n,), or the sensor disturbance (L,) with "lines"
+        "Kp",  # [mpsmc] gains on a predicted disturbance sequence (M, N, L)
+        "pc",  # [mpsmc] AR predictor coefficients (L, p)
+        "px",  # [mpsmc] AR predictor history and horizon (L, N + p)
+        "Kx",  # [mpsmc] "lines": model-state gain (M, n)
+        "Kdx",  # [mpsmc] "lines": oscillator-state gain (M, L, 2K)
+        "ocs",  # [mpsmc] "lines": cos, sin of each line's rotation per sample (K, 2)
+        "okg",  # [mpsmc] "lines": steady-state Kalman gain (2K,)
+        "xo",  # [mpsmc] "lines": oscillator prior (L, 2K)
+        "xfo",  # [mpsmc] "lines": its filtered estimate (L, 2K)
+        "hl",  # [health] sensor health, one row per sensor (L, N_HL), health monitoring only
+        "ec",  # [health] the error as adapted on: isolated sensors read 0 (L,), health monitoring only
+        "vh",  # [online_id] auxiliary noise history (M, Ls), online identification only
+        "hw",  # [online_id] cancelling filter on the reference (L, R, Th), "cleaned" online identification only
+        "eo",  # [online_id] the error less the model's estimate of the noise in it (L,), online identification only
+        "os",  # [online_id, refit] online identification settings and state (N_OS,)
+        "ah",  # [online_id, actuators] actuator health, one row per actuator (M, N_AH), online identification only
+        "ow",  # [online_id, refit] the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
         # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then four conjugate-
         # gradient vectors per sensor, a row of per-sensor scalars and the tones' row:
         # (max(n, M R + 2) + 4 L + 2, max(n, L M R, 4 L))
-        "og",
+        "og",  # [refit]
         # the filtered reference from the path model's complex gain at each reference pair's frequency
         # (``reference_filter = "phasor"``, :func:`_phasor_reference`): per pair and path G(w0), G'(w0) as
         # (Re G, Im G, Re G', Im G'), (P, L, M, 4); per pair w0 (rad/sample) and whether they are set, (P, 2);
         # scratch cos(w i), sin(w i) of the model's taps, (Ls, 2)
-        "phg",
-        "phw",
-        "phc",
+        "phg",  # [phasor]
+        "phw",  # [phasor]
+        "phc",  # [phasor]
     ],
 )
 (
