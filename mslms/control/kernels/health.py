@@ -32,7 +32,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "6ce424c0fcc14f43"
+KERNELS_DIGEST = "f244effe92e4965a"
 
 
 @_inline

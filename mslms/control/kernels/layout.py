@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "6ce424c0fcc14f43"
+KERNELS_DIGEST = "f244effe92e4965a"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -72,10 +72,12 @@ State = namedtuple(
         "ec",  # [health] the error as adapted on: isolated sensors read 0 (L,), health monitoring only
         "vh",  # [online_id] auxiliary noise history (M, Ls), online identification only
         "hw",  # [online_id] cancelling filter on the reference (L, R, Th), "cleaned" online identification only
-        "eo",  # [online_id] the error less the model's estimate of the noise in it (L,), online identification only
+        # the error less the model's estimate of the noise in it (L,), online identification only
+        "eo",  # [online_id]
         "os",  # [online_id, refit] online identification settings and state (N_OS,)
         "ah",  # [online_id, actuators] actuator health, one row per actuator (M, N_AH), online identification only
-        "ow",  # [online_id, refit] the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
+        # the refit's record of one identification: noise, error, reference rows (Ls - 1 + I_OWIN, M + L + R)
+        "ow",  # [online_id, refit]
         # the refit's normal equations (n = M Ls + R) or the weight step's (M R + 2 rows), then four conjugate-
         # gradient vectors per sensor, a row of per-sensor scalars and the tones' row:
         # (max(n, M R + 2) + 4 L + 2, max(n, L M R, 4 L))

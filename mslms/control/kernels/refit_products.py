@@ -7,7 +7,7 @@ import numpy as np
 from .common import _four, _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "6ce424c0fcc14f43"
+KERNELS_DIGEST = "f244effe92e4965a"
 
 
 @_inline

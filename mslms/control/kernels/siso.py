@@ -26,7 +26,7 @@ from .layout import (
 from .tick import _diverge
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "6ce424c0fcc14f43"
+KERNELS_DIGEST = "f244effe92e4965a"
 
 
 @_inline

@@ -27,7 +27,7 @@ from .online_id import _online_model, _probe
 from .smc import _smc_output, _smc_surface
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "6ce424c0fcc14f43"
+KERNELS_DIGEST = "f244effe92e4965a"
 
 
 @_inline
