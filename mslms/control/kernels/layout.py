@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f244effe92e4965a"
+KERNELS_DIGEST = "fc12537cbb0f5004"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -35,7 +35,8 @@ I_OFF = 31  # offsets of the float sections start here
 
 # ---- float sections ------------------------------------------------------------------------------------
 #: The controller's state as typed views of ``fb``, one field per float section, in section order (the
-#: section constants S_* below are the field indices); [module]: the concern that writes it.  Shapes: :func:`_shapes`, the one layout definition.
+#: section constants S_* below are the field indices); [module]: the concern that writes it.  Shapes:
+#: :func:`_shapes`, the one layout definition.
 State = namedtuple(
     "State",
     [

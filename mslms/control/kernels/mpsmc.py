@@ -7,7 +7,7 @@ from .common import _four, _inline, _jit
 from .layout import A_ISO, H_STATUS, I_NAE, I_PRED, P_PDELTA, P_PMU, P_UKEEP
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f244effe92e4965a"
+KERNELS_DIGEST = "fc12537cbb0f5004"
 
 
 @_inline

@@ -27,7 +27,7 @@ from .online_id import _online_model, _probe
 from .smc import _smc_output, _smc_surface
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f244effe92e4965a"
+KERNELS_DIGEST = "fc12537cbb0f5004"
 
 
 @_inline
