@@ -1,6 +1,8 @@
 """Evaluation metrics (attenuation, transmissibility, effort, convergence), for simulated and measured records.
 
 * :mod:`.tones`: per-line amplitudes by a single-bin DFT over whole periods, and their attenuation.
+* :mod:`.orders`: shaft-order amplitudes in the shaft-angle domain (from the simulation's angle or a
+  once-per-revolution tachometer pulse), and each line's floor.
 * :mod:`.broadband`: band RMS from the record's FFT (Parseval), and its attenuation.
 * :mod:`.frf`: the H1 frequency-response estimator with coherence, its multi-input form as an impulse
   response; closed-form SDOF transmissibility.
@@ -24,10 +26,13 @@ from .frf import (
     sdof_force_transmissibility,
     sdof_force_transmissibility_semi_implicit,
 )
+from .orders import angle_from_pair, angle_from_pulses, order_amplitudes, pulse_times
 from .tones import tone_amplitudes, tone_attenuation_db, tone_phasors, tone_window
 
 __all__ = [
     "FRF",
+    "angle_from_pair",
+    "angle_from_pulses",
     "band_rms",
     "broadband_attenuation_db",
     "convergence_time_s",
@@ -35,6 +40,8 @@ __all__ = [
     "frf_magnitude_db",
     "h1_frf",
     "mimo_impulse_response",
+    "order_amplitudes",
+    "pulse_times",
     "running_rms",
     "sdof_force_transmissibility",
     "sdof_force_transmissibility_semi_implicit",

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..core.arrays import max_value, tail_rows
 from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
+from ..metrics.orders import angle_from_pair, order_amplitudes
 from ..metrics.tones import ratio_db
 from .change_metrics import change_report, online_report, tone_track
 from .results import SimResult
@@ -42,6 +43,33 @@ def line_orders(r: SimResult) -> list[tuple[str, float]]:
     return lines_under_nyquist(r.lines, r.scene.excitation.shaft_hz, max_value(r.shaft_hz), r.control_hz)
 
 
+def shaft_angle(r: SimResult) -> np.ndarray:
+    """The simulation's shaft angle at each control sample (n,), rad: from the lowest-order sine/cosine pair
+    of the tachometer references (exact: they are computed from it), else the recorded speed integrated."""
+    labels = list(r.reference_labels)
+    pairs = [(float(lab.split()[1].removesuffix("xS")), i) for i, lab in enumerate(labels) if lab.startswith("sin ")]
+    for order, i in sorted(pairs):
+        cos_label = labels[i].replace("sin ", "cos ", 1)
+        if cos_label in labels and order * 2 * np.pi * max_value(r.shaft_hz) / r.control_hz < np.pi:
+            return angle_from_pair(r.reference[:, i], r.reference[:, labels.index(cos_label)], order)
+    f = np.asarray(r.shaft_hz, float)
+    return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
+
+
+def order_domain(r: SimResult, orders: np.ndarray, off: slice, on: slice) -> tuple[np.ndarray, np.ndarray]:
+    """Order-domain attenuation (K, L), dB, of the lines at shaft ``orders`` between the two windows, and the
+    most each can show (K, L), dB: the control-off amplitude over the controlled window's floor
+    (:mod:`mslms.metrics.orders`)."""
+    theta = shaft_angle(r)
+    a_off = order_amplitudes(r.error[off], theta[off], orders, r.control_hz, with_floor=False)
+    a_on, floor_on = order_amplitudes(r.error[on], theta[on], orders, r.control_hz)
+    return ratio_db(a_off, a_on, 1e-12), ratio_db(a_off, floor_on, 1e-12)
+
+
+#: a line whose attenuation is within this of the most its window can show is at the measurement floor
+NEAR_FLOOR_DB = 3.0
+
+
 def summarize(r: SimResult) -> dict:
     """The ``summary.json`` of a run (see the README for the keys)."""
     off, on = steady_windows(r)
@@ -53,13 +81,22 @@ def summarize(r: SimResult) -> dict:
         a_off = tone_amplitudes(r.error[off], o * f_off, r.control_hz, fundamental_hz=f_off)
         a_on = tone_amplitudes(r.error[on], o * f_on, r.control_hz, fundamental_hz=f_on)
         att_off_on = ratio_db(a_off, a_on, 1e-12)
+        o_att, o_floor = order_domain(r, o, off, on)
+        names = r.error_names
         for i, (label, order) in enumerate(orders):
             tones.append(
                 {
                     "label": label,
                     "order": round(order, 6),
                     "freq_hz": round(order * f_on, 4),
-                    "attenuation_db": {s: finite_or_none(att_off_on[i, j]) for j, s in enumerate(r.error_names)},
+                    "attenuation_db": {s: finite_or_none(att_off_on[i, j]) for j, s in enumerate(names)},
+                    "order_domain": {
+                        "attenuation_db": {s: finite_or_none(o_att[i, j]) for j, s in enumerate(names)},
+                        "floor_db": {s: finite_or_none(o_floor[i, j]) for j, s in enumerate(names)},
+                        "near_floor": {
+                            s: bool(o_att[i, j] >= o_floor[i, j] - NEAR_FLOOR_DB) for j, s in enumerate(names)
+                        },
+                    },
                 }
             )
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
@@ -159,11 +196,19 @@ def tone_table(summary: dict) -> str:
         ),
         head,
     ]
+    marked = False
     for t in summary["tones"]:
-        cells = "".join(f"{_fmt(t['attenuation_db'][s]):>13}" for s in sensors)
+        near = (t.get("order_domain") or {}).get("near_floor", {})
+        cells = "".join(f"{_fmt(t['attenuation_db'][s]):>12}{'*' if near.get(s) else ' '}" for s in sensors)
+        marked |= any(near.get(s) for s in sensors)
         lines.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
-    cells = "".join(f"{_fmt(summary['broadband_attenuation_db'][s]):>13}" for s in sensors)
+    cells = "".join(f"{_fmt(summary['broadband_attenuation_db'][s]):>12} " for s in sensors)
     lines.append(f"{'broadband':<12}{'':>9}{cells}")
+    if marked:
+        lines.append(
+            f"* within {NEAR_FLOOR_DB:g} dB of the line's measurement floor (shaft-angle domain): the record "
+            "shows no more"
+        )
     eff = summary["effort"]
     if eff:
         lines.append(f"effort: rms {eff['rms_v']} V, peak {eff['peak_v']} V, saturated {eff['saturated_fraction']}")

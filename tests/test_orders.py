@@ -1,0 +1,138 @@
+"""The order-domain tone metric against closed forms: shaft-order signals of known amplitudes (15 lines,
+40 dB apart at most) at constant speed (equal to the single-bin DFT), under a 0.2 % drift and through a
+27 -> 33 Hz run-up in 1 s, with the simulation's shaft angle and with the angle a once-per-revolution
+tachometer pulse gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mslms.metrics.orders import angle_from_pair, angle_from_pulses, order_amplitudes, pulse_times
+from mslms.metrics.tones import tone_amplitudes
+
+FS = 10_000.0
+ORDERS = np.array([28, 29, 30, 31, 32, 58, 59, 60, 61, 62, 88, 89, 90, 91, 92], float)
+AMPS = 10.0 ** (np.linspace(0.0, -2.0, ORDERS.size)[np.random.default_rng(1).permutation(ORDERS.size)])  # 40 dB
+
+
+def _signal(theta, noise=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    ph = rng.uniform(0, 2 * np.pi, ORDERS.size)
+    x = np.cos(np.outer(theta, ORDERS) + ph) @ AMPS
+    return x + noise * rng.standard_normal(theta.size)
+
+
+def _db(a, b):
+    return 20 * np.log10(a / b)
+
+
+def test_at_constant_speed_it_is_the_single_bin_dft():
+    f0 = 31.0  # 10 000 samples are 31 whole revolutions: the DFT's exact window
+    t = np.arange(int(2 * FS)) / FS
+    theta = 2 * np.pi * f0 * t + 0.4
+    x = _signal(theta)
+    got = order_amplitudes(x, theta, ORDERS, FS, with_floor=False)[:, 0]
+    want = tone_amplitudes(x, ORDERS * f0, FS, fundamental_hz=f0)[:, 0]
+    assert np.max(np.abs(got / want - 1.0)) < 1e-9
+    assert np.max(np.abs(got / AMPS - 1.0)) < 1e-9
+
+
+def _drift(n):
+    t = np.arange(n) / FS
+    f = 31.0 * (1.0 + 0.002 * np.sqrt(2) * np.sin(2 * np.pi * 0.9 * t + 0.3))  # 0.2 % rms
+    return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) / FS)]) * 2 * np.pi
+
+
+def _runup(n):
+    t = np.arange(n) / FS
+    return 2 * np.pi * (27.0 * t + 3.0 * t**2)  # 27 -> 33 Hz in 1 s
+
+
+@pytest.mark.parametrize("profile", [_drift, _runup], ids=["drift", "runup"])
+def test_every_line_within_a_tenth_of_a_db_under_drift_and_runup(profile):
+    n = int(FS)  # 1 s
+    theta = profile(n)
+    x = _signal(theta, noise=1e-4)
+    amp, floor = order_amplitudes(x, theta, ORDERS, FS)
+    above = _db(amp[:, 0], floor[:, 0]) >= 20.0
+    assert above.all()  # the noise sits far below every line
+    assert np.max(np.abs(_db(amp[:, 0], AMPS))) < 0.1
+    # the single-bin DFT at the mean speed smears the same lines (what the order domain is for)
+    f_mean = (theta[-1] - theta[0]) / (2 * np.pi) * FS / (n - 1)
+    dft = tone_amplitudes(x, ORDERS * f_mean, FS, fundamental_hz=f_mean)[:, 0]
+    assert np.max(np.abs(_db(dft, AMPS))) > 0.5
+
+
+@pytest.mark.parametrize("profile", [_drift, _runup], ids=["drift", "runup"])
+def test_the_tachometer_pulse_gives_the_same_within_a_tenth_of_a_db(profile):
+    n = int(FS)
+    theta = profile(n)
+    x = _signal(theta, noise=1e-4)
+    keyphasor = np.sin(theta)  # once per revolution; its rising zero crossings are at whole revolutions
+    times = pulse_times(keyphasor, FS)
+    est, valid = angle_from_pulses(times, n, FS)
+    true_amp = order_amplitudes(x, theta, ORDERS, FS, valid=valid, with_floor=False)
+    tach_amp = order_amplitudes(x, est, ORDERS, FS, valid=valid, with_floor=False)
+    assert np.max(np.abs(_db(tach_amp[:, 0], true_amp[:, 0]))) < 0.1
+    assert np.max(np.abs(_db(tach_amp[:, 0], AMPS))) < 0.1
+
+
+def test_the_angle_of_a_reference_pair_is_the_shaft_angle():
+    theta = _runup(5000)
+    got = angle_from_pair(np.sin(30 * theta), np.cos(30 * theta), 30.0)
+    assert np.max(np.abs(got - theta)) < 1e-9
+
+
+def test_the_floor_follows_the_noise_and_bounds_what_the_record_shows():
+    theta = _drift(int(FS))
+    f1 = order_amplitudes(_signal(theta, noise=1e-3, seed=2), theta, ORDERS, FS)[1]
+    f2 = order_amplitudes(_signal(theta, noise=1e-2, seed=2), theta, ORDERS, FS)[1]
+    ratio = f2 / f1
+    assert np.all((ratio > 7.0) & (ratio < 14.0))  # ten times the noise: about ten times the floor
+    # white noise of rms s over N samples: a bin's amplitude has rms 2 s / sqrt(N)
+    n_win = FS  # about 31 revolutions at 31 Hz
+    assert np.all(np.abs(_db(f2[:, 0], 2e-2 / np.sqrt(n_win))) < 3.0)
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"orders": [30.0, -1.0]}, "positive shaft orders"),
+        ({"theta": np.zeros(2000)}, "must increase"),
+    ],
+)
+def test_bad_input_is_named(kw, match):
+    theta = _drift(2000)
+    args = {"x": _signal(theta), "theta": theta, "orders": ORDERS, "fs_hz": FS} | kw
+    with pytest.raises(ValueError, match=match):
+        order_amplitudes(**args)
+
+
+def test_a_run_summary_carries_the_order_domain_figures_and_their_floors():
+    """Wired end to end: every tone of summary.json has its order-domain attenuation and floor per sensor; at
+    constant speed, where a line stands well above its floor, they are near the single-bin DFT's figures (not
+    equal: this short window is not an exact number of samples, so the DFT leaks up to pi / (2 N) of the
+    other lines into a weak one, which the joint fit does not)."""
+    import contextlib
+    import io
+
+    from mslms.testbed.evaluate import summarize
+    from mslms.testbed.scene import load_scene
+    from mslms.testbed.testbed import Testbed
+
+    short = [("sim.settle_s", 0.05), ("sim.off_s", 0.4), ("sim.on_s", 0.6)]
+    with contextlib.redirect_stderr(io.StringIO()):
+        r = Testbed(load_scene("bench_strut", short)).run(progress=False)
+    summary = summarize(r)
+    compared = 0
+    for tone in summary["tones"]:
+        od = tone["order_domain"]
+        assert set(od) == {"attenuation_db", "floor_db", "near_floor"}
+        for s in r.error_names:
+            att, floor, dft = od["attenuation_db"][s], od["floor_db"][s], tone["attenuation_db"][s]
+            assert od["near_floor"][s] == (att >= floor - 3.0)
+            if floor - att > 20.0:
+                assert abs(att - dft) < 0.5, (tone["label"], s, att, dft)
+                compared += 1
+    assert compared > 0
