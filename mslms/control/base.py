@@ -454,7 +454,9 @@ class Controller:
         if not self.online.on:
             return None
         o = self.kernel.online_state()
-        g2 = o.pop("noise_gain2") if self.online_active else 0.0 * o.pop("noise_gain2")
+        g2 = o.pop("noise_gain2")
+        if not self.online_active:  # paused: no noise
+            g2 = 0.0
         return dict(
             active=self.online_active,
             noise_v=math.sqrt(g2) * self.online.noise_v,

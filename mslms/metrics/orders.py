@@ -148,8 +148,8 @@ def order_amplitudes(x, theta, orders, fs_hz: float, valid=None, with_floor: boo
     step = 1.0 / max(1.0, round(revs))
     dth = np.gradient(tw)
     floors = np.empty_like(amp)
+    js = np.arange(1, max(2, int(0.5 / step) + 1))  # the bins up to half an order either side of a line
     for i, oi in enumerate(o):
-        js = np.arange(1, max(2, int(0.5 / step) + 1))
         beta = np.concatenate([oi - js * step, oi + js * step])
         beta = beta[(beta > 0) & np.all(np.abs(beta[:, None] - o[None, :]) > 0.5 * step, axis=1)]
         if beta.size == 0:

@@ -599,6 +599,12 @@ class Tachometer:
         """Number R of reference channels."""
         return len(self.labels)
 
+    def pairs(self) -> list[tuple[float, int, int]]:
+        """(order, column of its sine, column of its cosine) of every reference pair; none without quadrature."""
+        if not self.quadrature:
+            return []
+        return [(o, 2 * i, 2 * i + 1) for i, o in enumerate(self.orders)]
+
     def reference(self, shaft_angle_rad: np.ndarray) -> np.ndarray:
         """Reference signals, shape (n, R), from the shaft angle (n,) in rad."""
         theta = check_array("shaft_angle_rad", shaft_angle_rad, ndim=1)

@@ -16,6 +16,7 @@ from ..core.arrays import max_value, tail_rows
 from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
 from ..metrics.orders import angle_from_pair, order_amplitudes
 from ..metrics.tones import ratio_db
+from ..signals.gearmesh import Tachometer
 from .change_metrics import change_report, online_report, tone_track
 from .results import SimResult
 
@@ -46,12 +47,10 @@ def line_orders(r: SimResult) -> list[tuple[str, float]]:
 def shaft_angle(r: SimResult) -> np.ndarray:
     """The simulation's shaft angle at each control sample (n,), rad: from the lowest-order sine/cosine pair
     of the tachometer references (exact: they are computed from it), else the recorded speed integrated."""
-    labels = list(r.reference_labels)
-    pairs = [(float(lab.split()[1].removesuffix("xS")), i) for i, lab in enumerate(labels) if lab.startswith("sin ")]
-    for order, i in sorted(pairs):
-        cos_label = labels[i].replace("sin ", "cos ", 1)
-        if cos_label in labels and order * 2 * np.pi * max_value(r.shaft_hz) / r.control_hz < np.pi:
-            return angle_from_pair(r.reference[:, i], r.reference[:, labels.index(cos_label)], order)
+    tach = Tachometer(r.scene.reference_orders, quadrature=r.scene.reference.quadrature)
+    for order, i_sin, i_cos in sorted(tach.pairs()):
+        if order * 2 * np.pi * max_value(r.shaft_hz) / r.control_hz < np.pi:  # unwrapped without ambiguity
+            return angle_from_pair(r.reference[:, i_sin], r.reference[:, i_cos], order)
     f = np.asarray(r.shaft_hz, float)
     return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
 

@@ -25,7 +25,7 @@ from .codes import (
     Predictor,
     RefitStage,
 )
-from .tick import adapt, output, update
+from .tick import update
 
 #: the sections a reset zeroes (weights, histories, the state of every concern); parameters, the path model
 #: of a fixed-path controller and the design stay
@@ -214,18 +214,6 @@ class KernelBuffers:
             osp[Lo.ONLINE_SETTINGS[name]] = v
 
     # ---- the entry points -------------------------------------------------------------------------------
-    def output(self, r: np.ndarray, y_out: np.ndarray) -> None:
-        """Streaming: the drive (M,) for reference sample ``r`` (R,) into ``y_out``."""
-        output(self.ib, self.fb, r, y_out)
-
-    def adapt(self, e: np.ndarray) -> None:
-        """Streaming: adapt with the error ``e`` (L,) measured after the last drive."""
-        adapt(self.ib, self.fb, e)
-
-    def update(self, e: np.ndarray, r: np.ndarray, y_out: np.ndarray) -> None:
-        """The fused closed-loop tick: adapt with ``e``, then the drive for ``r`` into ``y_out``."""
-        update(self.ib, self.fb, e, r, y_out)
-
     def tick_kernel(self):
         """``(fn, ib, fb)``: the compiled fused tick and the buffers, for a compiled simulation loop."""
         return update, self.ib, self.fb
