@@ -46,9 +46,11 @@ def line_orders(r: SimResult) -> list[tuple[str, float]]:
 
 def shaft_angle(r: SimResult) -> np.ndarray:
     """The simulation's shaft angle at each control sample (n,), rad: from the lowest-order sine/cosine pair
-    of the tachometer references (exact: they are computed from it), else the recorded speed integrated."""
+    of the tachometer references (exact: they are computed from it) when the record's reference columns are
+    the scene's tachometer's, else the recorded speed integrated."""
     tach = Tachometer(r.scene.reference_orders, quadrature=r.scene.reference.quadrature)
-    for order, i_sin, i_cos in sorted(tach.pairs()):
+    pairs = tach.pairs() if tuple(r.reference_labels) == tach.labels else []
+    for order, i_sin, i_cos in sorted(pairs):
         if order * 2 * np.pi * max_value(r.shaft_hz) / r.control_hz < np.pi:  # unwrapped without ambiguity
             return angle_from_pair(r.reference[:, i_sin], r.reference[:, i_cos], order)
     f = np.asarray(r.shaft_hz, float)
