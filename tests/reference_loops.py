@@ -163,6 +163,8 @@ class ReferenceController:
                 self.Ho[0::2] = 1.0
                 self.N = self.Kdd.shape[1] // n_err - 1
                 self.xo = np.zeros((n_err, self.Phio.shape[0]))
+                self.sync = mpsmc.get("sync")  # synchronised to the tachometer: see _sync_turn
+                self.pair_prev = None
             if predictor == "ar":
                 self.Kp = np.asarray(mpsmc["Kp"], float)  # (M, N * L), columns (step, sensor)
                 self.N = self.Kp.shape[1] // n_err
@@ -224,6 +226,8 @@ class ReferenceController:
                     acc += self.direction[m, l] * self.s[l]
                 y_fb[m] = -self.gain * min(max(acc / self.eps, -1.0), 1.0)
         elif self.fb == "mpsmc" and self.predictor == "lines":
+            if self.sync is not None:
+                self._sync_turn(r)
             delta = self.e_prev - self.E[: self.L]  # the error the parallel model does not explain
             xf = self.xo + np.outer(delta - self.xo @ self.Ho, self.ko)
             seq = np.zeros((self.N + 1, self.L))
@@ -272,6 +276,25 @@ class ReferenceController:
             if self.predictor == "lines":
                 self.E = self.A @ self.E + self.B @ applied
         return y.copy()
+
+    def _sync_turn(self, r) -> None:
+        """Lines synchronised to the tachometer: the pair's turn since its last sample (the nominal one at the
+        first), every line turning ratio_k times as much, the Kalman gain interpolated in the speed ratio."""
+        sy = self.sync
+        s1, c1 = r[sy["sin"]], r[sy["cos"]]
+        if self.pair_prev is None:
+            dphi = sy["w0"]
+        else:
+            s0, c0 = self.pair_prev
+            dphi = np.arctan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
+        self.pair_prev = (s1, c1)
+        K2 = self.Phio.shape[0]
+        self.Phio = np.zeros((K2, K2))
+        for k, ratio in enumerate(sy["ratios"]):
+            a = ratio * dphi
+            self.Phio[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+        rho = dphi / sy["w0"]
+        self.ko = np.array([np.interp(rho, sy["speeds"], g) for g in sy["gains"].T])
 
     def adapt(self, e) -> None:
         e = np.asarray(e, float).reshape(self.L)
@@ -543,13 +566,30 @@ def eq24_prediction_gains(A, B, n_err: int, alpha: float, N: int, lam_rel: float
 
 
 # ---- the output-disturbance law with an oscillator bank ("lines"), from its definition ------------------
-def lines_design(a, b, has_ff: bool, *, alpha, horizon, lam, lines_hz, fs_hz, predictor_q, feedforward_hz=None, **_):
+def lines_design(
+    a,
+    b,
+    has_ff: bool,
+    *,
+    alpha,
+    horizon,
+    lam,
+    lines_hz,
+    fs_hz,
+    predictor_q,
+    feedforward_hz=None,
+    line_sync="fixed",
+    sync_reference=None,
+    speed_range=(1.0, 1.0),
+    **_,
+):
     """Gains of the "lines" law from the ARX coefficients ``a``, ``b``, by simulating the model.
 
     Phiy and Gamma are built column by column from the model's free and forced responses, the first move
     from a stacked least-squares problem [Hs; sqrt(lam) I], the Kalman gain by iterating the Riccati
     recursion to its fixed point.  Modelled lines: lines_hz and feedforward_hz merged; with a feedforward
-    its lines are modelled, not predicted.
+    its lines are modelled, not predicted.  Synchronised to the tachometer (``line_sync = "tach"``) the
+    gain is that fixed point at each speed of the schedule: 9 ratios evenly over ``speed_range`` and 1.
     """
     A, B, nae = arx_error_state(a, b, min_error_lags=1)
     n, M = B.shape
@@ -578,19 +618,49 @@ def lines_design(a, b, has_ff: bool, *, alpha, horizon, lam, lines_hz, fs_hz, pr
     ff = np.ravel([] if feedforward_hz is None else feedforward_hz)
     mask = np.array([not (has_ff and np.any(np.abs(ff - x) < 1e-6)) for x in f], float)
     K2 = 2 * f.size
-    Phio = np.zeros((K2, K2))
-    for k, w in enumerate(2 * np.pi * f / fs_hz):
-        Phio[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]]
+
+    def bank(freqs):
+        Phi = np.zeros((K2, K2))
+        for k, w in enumerate(2 * np.pi * freqs / fs_hz):
+            Phi[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]]
+        return Phi
+
     Ho = np.zeros(K2)
     Ho[0::2] = 1.0
-    P = np.eye(K2)
-    for _ in range(200000):  # prior covariance: P <- Phi (P - P H' H P / (H P H' + 1)) Phi' + q I
-        Pn = Phio @ (P - np.outer(P @ Ho, Ho @ P) / (Ho @ P @ Ho + 1.0)) @ Phio.T + predictor_q * np.eye(K2)
-        done = np.max(np.abs(Pn - P)) < 1e-15 * np.max(np.abs(P))
-        P = Pn
-        if done:
-            break
-    ko = P @ Ho / (Ho @ P @ Ho + 1.0)
+
+    def gain(Phi):
+        P = np.eye(K2)
+        for _ in range(200000):  # prior covariance: P <- Phi (P - P H' H P / (H P H' + 1)) Phi' + q I
+            Pn = Phi @ (P - np.outer(P @ Ho, Ho @ P) / (Ho @ P @ Ho + 1.0)) @ Phi.T + predictor_q * np.eye(K2)
+            done = np.max(np.abs(Pn - P)) < 1e-15 * np.max(np.abs(P))
+            P = Pn
+            if done:
+                break
+        return P @ Ho / (Ho @ P @ Ho + 1.0)
+
+    Phio = bank(f)
+    ko = gain(Phio)
+    sync = None
+    if line_sync == "tach":
+        lo, hi = speed_range
+        speeds = np.unique(np.concatenate([np.linspace(lo, hi, 9), [1.0]])) if hi > lo else np.ones(1)
+        sin_col, cos_col, pair_hz = sync_reference
+        sync = dict(
+            sin=sin_col,
+            cos=cos_col,
+            w0=2 * np.pi * pair_hz / fs_hz,
+            ratios=f / pair_hz,
+            speeds=speeds,
+            gains=np.array([gain(bank(rho * f)) for rho in speeds]),
+        )
     return dict(
-        A=A, B=B, n_error_lags=nae, Kx=first @ Sop @ Phiy, Kdd=first @ Sop, Phio=Phio, ko=ko, Hp=Ho * np.repeat(mask, 2)
+        A=A,
+        B=B,
+        n_error_lags=nae,
+        Kx=first @ Sop @ Phiy,
+        Kdd=first @ Sop,
+        Phio=Phio,
+        ko=ko,
+        Hp=Ho * np.repeat(mask, 2),
+        sync=sync,
     )

@@ -211,8 +211,42 @@ CASES = [
         False,
         True,
     ),
+    # the lines synchronised to a tachometer pair (line_sync "tach"): the reference is a sine/cosine pair
+    # whose frequency runs from 0.028 to 0.034 cycles/sample (chirp_pair), the lines are its orders 2, 3, 4
+    # and the Kalman gain's schedule covers 0.9-1.25 times its nominal 0.03
+    (
+        "mpsmlms-lines-tach-mimo",
+        "mpsm-lms",
+        2,
+        2,
+        2,
+        dict(
+            taps=3,
+            mu=0.005,
+            alpha=2.0,
+            horizon=5,
+            lam=1.0,
+            predictor="lines",
+            predictor_q=1e-2,
+            lines_hz=(0.06, 0.09, 0.12),
+            feedforward_hz=(0.03,),
+            fs_hz=1.0,
+            line_sync="tach",
+            sync_reference=(0, 1, 0.03),
+            speed_range=(0.9, 1.25),
+        ),
+        False,
+        True,
+    ),
 ]
 CASE_IDS = [c[0] for c in CASES]
+
+
+def chirp_pair(n: int) -> np.ndarray:
+    """(n, 2) sin, cos of a phase whose frequency rises linearly from 0.028 to 0.034 cycles/sample."""
+    f = np.linspace(0.028, 0.034, n)
+    phase = 2 * np.pi * np.cumsum(f)
+    return np.column_stack([np.sin(phase), np.cos(phase)])
 
 
 @functools.cache
@@ -254,6 +288,8 @@ def setup_case(case, limit=None):
 
     n = 400 if uses_model else 600
     r, d = signals(n, R, L, seed=CASE_IDS.index(case[0]))
+    if params.get("line_sync") == "tach":
+        r = chirp_pair(n)
     if uses_model:
         d = d * 0.3
     return make_lib, make_ref, plant, r, d

@@ -185,3 +185,114 @@ def test_specs_list_the_new_choice():
     specs = {s["name"]: s for s in mc.get_controller("mpsm-lms").Params.specs()}
     assert specs["predictor"]["choices"] == ("hold", "ar", "lines")
     assert specs["predictor_q"]["default"] == 1e-6
+
+
+# ---- the lines synchronised to the tachometer (line_sync = "tach") -------------------------------------
+PAIR_HZ = 10.0  # the tachometer pair's frequency at the nominal speed: LINES are its orders 3.7, 12 and 25
+
+
+def shaft_signals(n: int, L: int, start: float, end: float, seed: int = 1):
+    """(reference pair (n, 2), disturbance (n, L)): the pair sin, cos of the shaft phase θ, whose frequency
+    runs linearly from ``start`` to ``end`` times PAIR_HZ, and the lines LINES as orders of θ with random
+    amplitudes and phases per sensor."""
+    rng = np.random.default_rng(seed)
+    f = PAIR_HZ * np.linspace(start, end, n)
+    theta = 2 * np.pi * np.cumsum(f) / FS
+    d = sum(
+        rng.uniform(0.2, 1.0, L) * np.sin(o * theta[:, None] + rng.uniform(0, 2 * np.pi, L))
+        for o in np.array(LINES) / PAIR_HZ
+    )
+    return np.column_stack([np.sin(theta), np.cos(theta)]), d
+
+
+def sync_ctrl(model, **kw):
+    """The law of ``lines_ctrl`` on a two-column reference; synchronised to its pair unless ``kw`` says."""
+    if "line_sync" not in kw:
+        kw = dict(line_sync="tach", sync_reference=(0, 1, PAIR_HZ)) | kw
+    return mc.make_controller(
+        "mpsmc",
+        2,
+        model.n_act,
+        model.n_err,
+        model=model,
+        alpha=2.0,
+        horizon=10,
+        lam=1e-6,
+        predictor="lines",
+        predictor_q=1e-2,
+        lines_hz=LINES,
+        fs_hz=FS,
+        **kw,
+    )
+
+
+@pytest.mark.parametrize("make", [siso_model, mimo_model])
+def test_synchronised_lines_at_constant_speed_are_the_fixed_lines(make):
+    """At the nominal speed the pair turns by 2π PAIR_HZ / fs a sample: the synchronised law is the fixed one
+    (its rotations from atan2 and cos/sin of the pair instead of the design's, to rounding)."""
+    model = make()
+    r, d = shaft_signals(3000, model.n_err, 1.0, 1.0)
+    path = mc.ControlPath(fir=model.impulse(600))
+    fixed = mc.run_signal(sync_ctrl(model, line_sync="fixed"), r, d, path=path)
+    synced = mc.run_signal(sync_ctrl(model), r, d, path=path)
+    assert not fixed.diverged and not synced.diverged
+    np.testing.assert_allclose(synced.e, fixed.e, rtol=0, atol=1e-10 * np.abs(fixed.e).max())
+    assert np.abs(fixed.e[-300:]).max() < 1e-3 * np.abs(d).max()  # and both cancel the lines
+
+
+@pytest.mark.parametrize("make", [siso_model, mimo_model])
+def test_synchronised_lines_follow_a_run_up_the_fixed_ones_lose(make):
+    """The shaft speeds up by 10 % over the record: on a plant equal to the model the synchronised law takes
+    the lines down by more than 60 dB at the end, the fixed one by less than 6 dB (its lines are elsewhere)."""
+    model = make()
+    r, d = shaft_signals(6000, model.n_err, 1.0, 1.1)
+    path = mc.ControlPath(fir=model.impulse(600))
+    rms = lambda x: float(np.sqrt(np.mean(x[-1000:] ** 2)))  # noqa: E731
+    fixed = mc.run_signal(sync_ctrl(model, line_sync="fixed"), r, d, path=path)
+    synced = mc.run_signal(sync_ctrl(model, speed_range=(1.0, 1.1)), r, d, path=path)
+    assert not synced.diverged
+    assert 20 * np.log10(rms(d) / rms(synced.e)) > 60.0
+    assert 20 * np.log10(rms(d) / rms(fixed.e)) < 6.0
+
+
+def test_gain_schedule_rows_are_the_riccati_fixed_point_at_their_speed():
+    d = design_mpsmc_lines(
+        siso_model(), 2.0, 10, 1e-3, LINES, [True] * 3, 1e-3, FS, sync_hz=PAIR_HZ, speed_range=(0.9, 1.2)
+    )
+    rows = d.schedule
+    np.testing.assert_allclose(rows[:, 0], np.unique(np.r_[np.linspace(0.9, 1.2, 9), 1.0]), rtol=0, atol=0)
+    np.testing.assert_array_equal(rows[rows[:, 0] == 1.0, 1:][0], d.ko)
+    Ho = d.Ho
+    for rho, *gain in rows[::3]:
+        w = 2 * np.pi * rho * np.array(LINES) / FS
+        Phi = np.zeros((6, 6))
+        for k, x in enumerate(w):
+            Phi[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(x), -np.sin(x)], [np.sin(x), np.cos(x)]]
+        P = np.eye(6)
+        for _ in range(20000):
+            P = Phi @ (P - np.outer(P @ Ho, Ho @ P) / (Ho @ P @ Ho + 1.0)) @ Phi.T + 1e-3 * np.eye(6)
+        np.testing.assert_allclose(gain, P @ Ho / (Ho @ P @ Ho + 1.0), rtol=1e-8)
+    np.testing.assert_allclose(d.ratios, np.array(LINES) / PAIR_HZ)
+    # frozen at a speed: the lines there, Psi and Kdx of that speed; at 1 the design itself
+    same = d.at_speed(1.0)
+    np.testing.assert_allclose(same.Kdx, d.Kdx, rtol=1e-12, atol=0)
+    fast = d.at_speed(1.2)
+    np.testing.assert_allclose(fast.lines_hz, 1.2 * np.array(LINES))
+    np.testing.assert_allclose(fast.ko, rows[-1, 1:], rtol=1e-12)
+    assert fast.observer_radius <= d.observer_radius + 1e-12  # the design's radius is the worst over its rows
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(line_sync="tach"), "needs sync_reference"),
+        (dict(line_sync="tach", sync_reference=(0, 0, PAIR_HZ)), "two different reference columns"),
+        (dict(line_sync="tach", sync_reference=(0, 1, -1.0)), "frequency must be > 0"),
+        (dict(line_sync="tach", sync_reference=(0, 1, PAIR_HZ), speed_range=(1.1, 1.3)), "must hold 1"),
+        (dict(line_sync="tach", sync_reference=(0, 1, PAIR_HZ), speed_range=(1.0, 2.5)), "over fs/2"),
+        (dict(line_sync="both"), "line_sync"),
+    ],
+)
+def test_bad_synchronisation_is_refused_naming_it(kw, match):
+    with pytest.raises(ValueError, match=match):
+        sync_ctrl(siso_model(), **kw)

@@ -500,6 +500,28 @@ def test_line_frequencies_are_the_excitation_lines_with_the_referenced_ones_mark
     assert lf["fs_hz"] == 10000.0
 
 
+@pytest.mark.parametrize(
+    "scene, expect",
+    [("gearbox_mesh", (1.0, 1.0)), ("gearbox_runup", (1.0, 33.0 / 27.0)), ("gearbox_realistic", "drift")],
+)
+def test_line_frequencies_give_the_tachometer_pair_and_the_speed_range(scene, expect):
+    """What a synchronised line predictor needs: the lowest-order reference pair (columns of its sine and
+    cosine, its frequency at the nominal speed) and the speed range, e^(±4σ) for a drift; every line stays
+    under the control Nyquist frequency up to the top of the range."""
+    tb = Testbed(load_scene(REPO / "scenes" / f"{scene}.toml"))
+    x = tb.scene.excitation
+    lf = tb.line_frequencies(5000.0)
+    assert lf["sync_reference"] == (0, 1, x.teeth * x.shaft_hz)  # the first harmonic's pair leads the references
+    lo, hi = lf["speed_range"]
+    if expect == "drift":
+        assert (lo, hi) == pytest.approx((np.exp(-4 * x.drift_rel_rms), np.exp(4 * x.drift_rel_rms)), rel=1e-12)
+    else:
+        assert (lo, hi) == pytest.approx(expect, rel=1e-12)
+    assert lf["lines_hz"] and max(lf["lines_hz"]) * hi < 2500.0
+    dropped = [ln.freq_hz for ln in tb.excitation(10000.0).lines() if ln.freq_hz not in lf["lines_hz"]]
+    assert all(f * hi >= 2500.0 for f in dropped)
+
+
 def test_line_predicting_feedback_takes_the_unreferenced_sidebands_off():
     """MPSM-LMS with predictor = "lines" (the bench's tuning): the feedforward removes the referenced tones,
     the feedback the sidebands it models (no other algorithm changes them by more than ~2 dB here)."""

@@ -264,6 +264,8 @@ class Controller:
         n = design["A"].shape[0] if "A" in design else 0
         kp = design.get("Kp")  # (M, N, L) gains of a predicted disturbance sequence, when predicting
         n_hor, order = (kp.shape[1], design["pc"].shape[1]) if kp is not None else (0, 0)
+        if "Kdd" in design:  # the lines synchronised to the tachometer predict over the horizon each tick
+            n_hor = design["Kdd"].shape[1] // self.n_err - 1
         kind = getattr(self, "_predictor_kind", Predictor.HOLD)
         lines = kind == Predictor.LINES  # output-disturbance law: its own gains, no ΔU state (Eold, Kz, Kd)
         self.kernel = k = KernelBuffers(
@@ -291,6 +293,7 @@ class Controller:
             refit_window=self.online.identify_samples if self.online.refit and th else 0,
             refit_weights=self.online.refit_weights,
             phasor_pairs=self.phasor_pairs,
+            line_sync=design["okgs"].shape[0] if "okgs" in design else 0,
         )
         have = {f.name: getattr(p, f.name) for f in fields(p)}
         wd = self.watchdog

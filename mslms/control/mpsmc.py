@@ -77,6 +77,13 @@ class MPSMCParams(Params):
     predictor_q: float = pfield(
         1e-6, low=0.0, low_open=True, doc="'lines': oscillator process noise relative to the measurement noise"
     )
+    line_sync: str = pfield(
+        "fixed",
+        choices=("fixed", "tach"),
+        doc="'lines': 'fixed' = the lines turn at their nominal frequencies; 'tach' = at the shaft's measured "
+        "turn per sample (every line a shaft order, read from a tachometer reference pair), the Kalman gain "
+        "scheduled over the scene's speed range",
+    )
 
 
 class _MPSMCBase(Controller):
@@ -91,6 +98,12 @@ class _MPSMCBase(Controller):
         feedback leaves them to the LMS.  Ignored without a feedforward (``mpsmc``).
     fs_hz : float, optional
         Control rate, Hz.
+    sync_reference : (int, int, float), optional
+        With ``line_sync = "tach"``: the reference columns of a sine/cosine pair of the tachometer (its sine's,
+        its cosine's) and the pair's frequency at the nominal speed, Hz (``lines_hz`` are at that speed).
+    speed_range : (float, float), optional
+        With ``line_sync = "tach"``: the lowest and highest shaft speed over the nominal one the run can
+        reach (default (1, 1)); the Kalman gain is scheduled over it.
 
     Other predictors ignore them.
     """
@@ -98,10 +111,21 @@ class _MPSMCBase(Controller):
     fb_law = FeedbackLaw.MPSMC
     _predictor_delta = 1e-12  # NLMS regularisation: negligible against any disturbance above ~1e-5 units
 
-    def __init__(self, *args, lines_hz=None, feedforward_hz=None, fs_hz=None, **kwargs):
+    def __init__(
+        self,
+        *args,
+        lines_hz=None,
+        feedforward_hz=None,
+        fs_hz=None,
+        sync_reference=None,
+        speed_range=(1.0, 1.0),
+        **kwargs,
+    ):
         self.lines_hz = None if lines_hz is None else tuple(float(f) for f in np.ravel(lines_hz))
         self.feedforward_hz = None if feedforward_hz is None else tuple(float(f) for f in np.ravel(feedforward_hz))
         self.fs_hz = None if fs_hz is None else float(fs_hz)
+        self.sync_reference = sync_reference
+        self.speed_range = speed_range
         super().__init__(*args, **kwargs)
 
     def _design(self):
@@ -175,12 +199,24 @@ class _MPSMCBase(Controller):
         if self.fs_hz is None:
             raise ValueError(f"predictor='lines' for {self.name!r} needs fs_hz= (the control rate, Hz); got none")
         lines, predicted = line_set(self.lines_hz or (), self.feedforward_hz, self.ff_rule != FeedforwardRule.NONE)
-        d = design_mpsmc_lines(model, p.alpha, p.horizon, p.lam, lines, predicted, p.predictor_q, self.fs_hz)
+        sync = self._sync_pair() if p.line_sync == "tach" else None
+        d = design_mpsmc_lines(
+            model,
+            p.alpha,
+            p.horizon,
+            p.lam,
+            lines,
+            predicted,
+            p.predictor_q,
+            self.fs_hz,
+            sync_hz=None if sync is None else sync[2],
+            speed_range=self.speed_range,
+        )
         self.design = d
         self._n_error_lags = d.n_error_lags
         self._predictor_kind = Predictor.LINES
         w = 2.0 * np.pi * d.lines_hz / d.fs_hz
-        return {
+        arrays = {
             "A": d.A,
             "B": d.B,
             "Kx": d.Kx,
@@ -188,6 +224,34 @@ class _MPSMCBase(Controller):
             "ocs": np.column_stack([np.cos(w), np.sin(w)]),
             "okg": d.ko,
         }
+        if sync is not None:
+            arrays |= {
+                "lsy": np.column_stack([d.ratios, d.predicted.astype(float)]),
+                "sys": np.array([sync[0], sync[1], 2.0 * np.pi * sync[2] / d.fs_hz]),
+                "okgs": d.schedule,
+                "Kdd": d.Kdd,
+            }
+        return arrays
+
+    def _sync_pair(self) -> tuple[int, int, float]:
+        """(sine column, cosine column, pair's nominal frequency) of ``sync_reference``, checked."""
+        sr = self.sync_reference
+        if sr is None:
+            raise ValueError(
+                f"line_sync='tach' for {self.name!r} needs sync_reference=(sine column, cosine column, pair Hz) "
+                "of a tachometer reference pair (in a scene: reference.quadrature = true); got none"
+            )
+        try:
+            cs, cc, hz = int(sr[0]), int(sr[1]), float(sr[2])
+        except (TypeError, ValueError, IndexError):
+            raise ValueError(f"sync_reference must be (sine column, cosine column, Hz), got {sr!r}") from None
+        if not (0 <= cs < self.n_refs and 0 <= cc < self.n_refs and cs != cc):
+            raise ValueError(
+                f"sync_reference columns ({cs}, {cc}) must be two different reference columns in 0..{self.n_refs - 1}"
+            )
+        if not (np.isfinite(hz) and hz > 0.0):
+            raise ValueError(f"sync_reference's frequency must be > 0 Hz, got {hz!r}")
+        return cs, cc, hz
 
     def describe(self):
         out = super().describe()
@@ -195,6 +259,13 @@ class _MPSMCBase(Controller):
             out |= dict(
                 lines_hz=self.design.lines_hz.tolist(), predicted=self.design.predicted.tolist(), fs_hz=self.fs_hz
             )
+            if self.params.line_sync == "tach":
+                out |= dict(
+                    line_sync="tach",
+                    sync_reference=list(self._sync_pair()),
+                    speed_range=list(self.design.speed_range),
+                    schedule_points=int(self.design.schedule.shape[0]),
+                )
         return out
 
 

@@ -7,7 +7,7 @@ Pure design arithmetic on an ARX model of the control path; the controllers that
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -155,6 +155,14 @@ class MPSMCLinesDesign:
         ρ(A - B Kx) (the model-internal loop) and ρ(Φo - Φo ko Ho) (the prior's error dynamics).
     fs_hz, q : float
     n_error_lags : int
+    sync_hz : float or None
+        Synchronised to the tachometer (``line_sync = "tach"``): the frequency of the reference pair the
+        controller reads the shaft's turn from, at the nominal speed, Hz; None for fixed lines.
+    speed_range : tuple of float
+        The speed ratios (to the nominal speed) the schedule covers, (low, high); (1, 1) for fixed lines.
+    schedule : ndarray, shape (G, 1 + 2K)
+        Per row a speed ratio (rising, 1 among them) and the steady-state Kalman gain of the bank frozen at
+        that speed (``ko`` is the row at 1); shape (0, 1 + 2K) for fixed lines.
     """
 
     A: np.ndarray
@@ -178,6 +186,61 @@ class MPSMCLinesDesign:
     fs_hz: float
     q: float
     n_error_lags: int
+    sync_hz: float | None = None
+    speed_range: tuple[float, float] = (1.0, 1.0)
+    schedule: np.ndarray | None = None
+
+    @property
+    def ratios(self) -> np.ndarray:
+        """Each line's frequency over the synchronising reference pair's (K,): its turn per sample is this
+        times the pair's (fixed lines: over the first line's)."""
+        return self.lines_hz / (self.sync_hz if self.sync_hz is not None else self.lines_hz[0])
+
+    def at_speed(self, ratio: float) -> MPSMCLinesDesign:
+        """The law frozen at ``ratio`` times the nominal speed: every line there, the Kalman gain the schedule
+        gives there (interpolated as the kernel does), Psi and Kdx for that speed; the model's gains stay.
+        What :mod:`~mslms.control.loop_analysis` closes around the plant at one speed of the range."""
+        ratio = check_float("ratio", ratio, 0.0, low_open=True)
+        f = self.lines_hz * ratio
+        Phio, Ho = oscillator_bank(f, self.fs_hz)
+        sched = self.schedule if self.schedule is not None and self.schedule.shape[0] else None
+        ko = self.ko if sched is None else np.array([np.interp(ratio, sched[:, 0], c) for c in sched[:, 1:].T])
+        Psi, Kdx = _horizon_gains(Phio, Ho, self.predicted, self.Kdd, self.Psi.shape[0] - 1)
+        radius = float(np.max(np.abs(np.linalg.eigvals(Phio - np.outer(Phio @ ko, Ho)))))
+        return replace(self, lines_hz=f, Phio=Phio, ko=ko, Psi=Psi, Kdx=Kdx, observer_radius=radius)
+
+
+def _horizon_gains(Phio, Ho, mask, Kdd, N):
+    """Psi (N + 1, 2K), row i = (Ho ⊙ mask) Φo^{i+1}, and Kdx (M, L, 2K) = Σ_i Kdd[:, i L + l] Psi[i]."""
+    hp = Ho * np.repeat(np.asarray(mask, bool).astype(float), 2)
+    k2 = Ho.size
+    Psi = np.zeros((N + 1, k2))
+    Pk = Phio.copy()
+    for i in range(N + 1):  # row i: (Ho ⊙ mask) Φo^{i+1}
+        Psi[i] = hp @ Pk
+        Pk = Pk @ Phio
+    M = Kdd.shape[0]
+    L = Kdd.shape[1] // (N + 1)
+    return Psi, np.einsum("mil,ik->mlk", Kdd.reshape(M, N + 1, L), Psi)
+
+
+def _steady_kalman(f, fs_hz: float, q: float) -> tuple[np.ndarray, float]:
+    """The bank's steady-state filtered Kalman gain (2K,) at lines ``f`` (Hz) and its observer radius."""
+    Phio, Ho = oscillator_bank(f, fs_hz)
+    k2 = Ho.size
+    try:
+        P = sla.solve_discrete_are(Phio.T, Ho[:, None], q * np.eye(k2), np.ones((1, 1)))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(
+            f"lines_hz cannot be tracked with predictor_q={q:g} (no stabilising Kalman gain: {exc}); "
+            "merge lines that coincide or raise predictor_q"
+        ) from None
+    ko = P @ Ho / (Ho @ P @ Ho + 1.0)
+    return ko, float(np.max(np.abs(np.linalg.eigvals(Phio - np.outer(Phio @ ko, Ho)))))
+
+
+#: speed points of the synchronised lines' Kalman gain schedule (besides the nominal speed)
+SCHEDULE_POINTS = 9
 
 
 def oscillator_bank(lines_hz, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -202,8 +265,11 @@ def design_mpsmc_lines(
     predicted,
     q: float = 1e-6,
     fs_hz: float = 1.0,
+    sync_hz: float | None = None,
+    speed_range=(1.0, 1.0),
 ) -> MPSMCLinesDesign:
-    """Design the output-disturbance MPSMC with a fixed line predictor (see :class:`MPSMCLinesDesign`).
+    """Design the output-disturbance MPSMC with a line predictor (see :class:`MPSMCLinesDesign`), at fixed
+    frequencies or synchronised to the tachometer.
 
     Parameters
     ----------
@@ -224,12 +290,20 @@ def design_mpsmc_lines(
         tracks amplitude and frequency changes faster, smaller rejects broadband better.
     fs_hz : float
         Control rate, Hz.
+    sync_hz : float, optional
+        Synchronise the lines to the tachometer: the frequency (Hz, at the nominal speed) of the reference
+        pair whose turn per sample sets every line's (each line a shaft order, ``lines_hz`` at the nominal
+        speed).  The Kalman gain is then scheduled over ``speed_range``.
+    speed_range : (float, float)
+        The lowest and highest speed over the nominal one the scene reaches (synchronised lines only):
+        the schedule's rows are :data:`SCHEDULE_POINTS` ratios evenly over it and 1; every line and the pair
+        must stay under fs/2 over it, and the observer must be stable at each row.
 
     Raises
     ------
     ValueError
-        One line naming the parameter: no lines, a line outside (0, fs/2), an unstable model-internal loop
-        (increase horizon or lam), an unobservable line bank.
+        One line naming the parameter: no lines, a line outside (0, fs/2) (over the speed range when
+        synchronised), an unstable model-internal loop (increase horizon or lam), an unobservable line bank.
     """
     fs_hz = check_float("fs_hz", fs_hz, 0.0, low_open=True)
     q = check_float("predictor_q", q, 0.0, low_open=True)
@@ -285,28 +359,16 @@ def design_mpsmc_lines(
             f"= {model_radius:.4f}); increase horizon or lam (`mslms design --auto-lam` finds the smallest lam)"
         )
     Phio, Ho = oscillator_bank(f, fs_hz)
-    k2 = Ho.size
-    try:
-        P = sla.solve_discrete_are(Phio.T, Ho[:, None], q * np.eye(k2), np.ones((1, 1)))
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(
-            f"lines_hz cannot be tracked with predictor_q={q:g} (no stabilising Kalman gain: {exc}); "
-            "merge lines that coincide or raise predictor_q"
-        ) from None
-    ko = P @ Ho / (Ho @ P @ Ho + 1.0)
-    observer_radius = float(np.max(np.abs(np.linalg.eigvals(Phio - np.outer(Phio @ ko, Ho)))))
+    ko, observer_radius = _steady_kalman(f, fs_hz, q)
     if not observer_radius < 1.0:
         raise ValueError(
             f"lines_hz cannot be tracked with predictor_q={q:g} (observer spectral radius {observer_radius:.6f}); "
             "merge lines that coincide or raise predictor_q"
         )
-    hp = Ho * np.repeat(mask.astype(float), 2)
-    Psi = np.zeros((N + 1, k2))
-    Pk = Phio.copy()
-    for i in range(N + 1):  # row i: (Ho ⊙ mask) Φo^{i+1}
-        Psi[i] = hp @ Pk
-        Pk = Pk @ Phio
-    Kdx = np.einsum("mil,ik->mlk", Kdd.reshape(M, N + 1, L), Psi)
+    Psi, Kdx = _horizon_gains(Phio, Ho, mask, Kdd, N)
+    schedule, rng = np.zeros((0, 1 + Ho.size)), (1.0, 1.0)
+    if sync_hz is not None:
+        schedule, rng, observer_radius = _gain_schedule(f, fs_hz, q, ko, observer_radius, sync_hz, speed_range)
     return MPSMCLinesDesign(
         A=A,
         B=B,
@@ -329,7 +391,39 @@ def design_mpsmc_lines(
         fs_hz=fs_hz,
         q=q,
         n_error_lags=nae,
+        sync_hz=None if sync_hz is None else float(sync_hz),
+        speed_range=rng,
+        schedule=schedule,
     )
+
+
+def _gain_schedule(f, fs_hz, q, ko, radius, sync_hz, speed_range):
+    """(schedule (G, 1 + 2K), (low, high), the worst observer radius over it) of :func:`design_mpsmc_lines`."""
+    sync_hz = check_float("sync_hz", sync_hz, 0.0, low_open=True)
+    try:
+        lo, hi = (float(v) for v in speed_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"speed_range must be (low, high) speed ratios, got {speed_range!r}") from None
+    if not (0.0 < lo <= 1.0 <= hi and np.isfinite(hi)):
+        raise ValueError(f"speed_range must hold 1 with 0 < low <= 1 <= high, got ({lo:g}, {hi:g})")
+    top = max(float(f.max()), sync_hz) * hi
+    if not top < fs_hz / 2.0:
+        raise ValueError(
+            f"at {hi:g} times the nominal speed a line or the synchronising reference pair reaches {top:g} Hz, "
+            f"over fs/2 = {fs_hz / 2:g} Hz; drop the lines above {fs_hz / 2 / hi:g} Hz at the nominal speed"
+        )
+    ratios = np.unique(np.concatenate([np.linspace(lo, hi, SCHEDULE_POINTS), [1.0]])) if hi > lo else np.ones(1)
+    rows = []
+    for rho in ratios:
+        k, r = (ko, radius) if rho == 1.0 else _steady_kalman(f * rho, fs_hz, q)
+        if not r < 1.0:
+            raise ValueError(
+                f"lines_hz cannot be tracked at {rho:g} times the nominal speed with predictor_q={q:g} "
+                f"(observer spectral radius {r:.6f}); raise predictor_q or narrow the speed range"
+            )
+        rows.append(np.concatenate([[rho], k]))
+        radius = max(radius, r)
+    return np.array(rows), (lo, hi), radius
 
 
 def line_set(lines_hz, feedforward_hz, has_feedforward: bool) -> tuple[np.ndarray, np.ndarray]:

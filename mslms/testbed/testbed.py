@@ -238,16 +238,41 @@ class Testbed:
         return one(ident)
 
     def line_frequencies(self, control_hz: float) -> dict:
-        """The excitation's lines at the nominal shaft speed under the control-rate Nyquist frequency, Hz, and
-        those the tachometer references (which a feedforward cancels): ``lines_hz``, ``feedforward_hz``,
-        ``fs_hz`` for a controller that models known lines.  Fixed lines: a run-up or a drifting speed moves
-        them away (such scenes use an adaptive predictor)."""
+        """The excitation's lines at the nominal shaft speed under the control-rate Nyquist frequency over the
+        scene's whole speed range, Hz, and those the tachometer references (which a feedforward cancels):
+        ``lines_hz``, ``feedforward_hz``, ``fs_hz`` for a controller that models known lines; for one that
+        synchronises them to the tachometer (``line_sync = "tach"``) also ``sync_reference`` (the sine and
+        cosine columns of the tachometer's lowest-order pair and its frequency at the nominal speed; None
+        without quadrature references) and ``speed_range`` (:meth:`speed_range`).  A fixed-frequency line
+        predictor keeps the nominal lines: a run-up or a drifting speed moves them away."""
         x = self.scene.excitation
+        lo, hi = self.speed_range()
         gen = self.excitation(control_hz * self.scene.sim.control_divider)
-        lines = [ln.freq_hz for ln in gen.lines() if 0.0 < ln.freq_hz < 0.5 * control_hz]
-        referenced = [o * x.shaft_hz for o in self.tachometer().orders]
+        lines = [ln.freq_hz for ln in gen.lines() if 0.0 < ln.freq_hz * hi < 0.5 * control_hz]
+        tach = self.tachometer()
+        referenced = [o * x.shaft_hz for o in tach.orders]
         ff = [f for f in lines if any(abs(f - r) <= 1e-9 * f for r in referenced)]
-        return {"lines_hz": tuple(lines), "feedforward_hz": tuple(ff), "fs_hz": float(control_hz)}
+        pairs = sorted(tach.pairs())
+        sync = (pairs[0][1], pairs[0][2], pairs[0][0] * x.shaft_hz) if pairs else None
+        return {
+            "lines_hz": tuple(lines),
+            "feedforward_hz": tuple(ff),
+            "fs_hz": float(control_hz),
+            "sync_reference": sync,
+            "speed_range": (lo, hi),
+        }
+
+    def speed_range(self) -> tuple[float, float]:
+        """The lowest and highest shaft speed of a run over the nominal one (the excitation's ``shaft_hz``):
+        a ramp's end speed, a drift's e^(±4σ) (σ the rms of ln f / f0: outside it with probability 6e-5), (1, 1)
+        at constant speed."""
+        x = self.scene.excitation
+        if x.speed == "ramp":
+            r = x.end_shaft_hz / x.shaft_hz
+            return (min(1.0, r), max(1.0, r))
+        if x.speed == "drift":
+            return (math.exp(-4.0 * x.drift_rel_rms), math.exp(4.0 * x.drift_rel_rms))
+        return (1.0, 1.0)
 
     # ---- runs ------------------------------------------------------------------------------------------
     def session(self, shadow: bool = False, record_online: bool = False, notify=None) -> RunSession:
@@ -476,10 +501,11 @@ class Testbed:
     def _warn_fixed_lines(self) -> None:
         """One line on stderr when a controller predicts fixed lines in a scene whose shaft speed changes."""
         c, x = self.scene.controller, self.scene.excitation
-        if c.params.get("predictor") == "lines" and x.speed != "constant":
+        fixed = c.params.get("line_sync", "fixed") == "fixed"
+        if c.params.get("predictor") == "lines" and fixed and x.speed != "constant":
             print(
                 f"mslms: warning: {c.name} predicts the mesh lines at the nominal {x.shaft_hz:g} Hz shaft speed, "
-                f"but excitation.speed = {x.speed!r} moves them; predictor = 'ar' adapts",
+                f"but excitation.speed = {x.speed!r} moves them; line_sync = 'tach' turns them with the shaft",
                 file=sys.stderr,
             )
 

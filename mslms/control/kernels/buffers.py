@@ -52,6 +52,8 @@ STATE_SECTIONS = (
     "eo",
     "ah",
     "phw",  # the phasor gains are computed again from the model at the first sample
+    "syst",  # the tachometer-synchronous lines start again from the nominal speed
+    "dz",
 )
 #: the parameter slots by the name a caller sets them with (:meth:`KernelBuffers.set_parameters`)
 PARAMETERS = dict(
@@ -119,6 +121,9 @@ class KernelBuffers:
         The refit also takes the feedforward weights' step.
     phasor_pairs : int
         Reference sine/cosine pairs filtered by the path's complex gain (0: the FIR).
+    line_sync : int
+        The lines law synchronised to the tachometer: the speed points of its Kalman gain's schedule (0: the
+        lines turn at fixed frequencies).
     """
 
     def __init__(
@@ -148,6 +153,7 @@ class KernelBuffers:
         refit_window: int = 0,
         refit_weights: bool = False,
         phasor_pairs: int = 0,
+        line_sync: int = 0,
     ):
         ib = np.zeros(Lo.N_INT, dtype=np.int64)
         ib[Lo.I_M], ib[Lo.I_R], ib[Lo.I_T], ib[Lo.I_L] = n_act, n_refs, taps, n_err
@@ -165,6 +171,7 @@ class KernelBuffers:
         ib[Lo.I_OSEED], ib[Lo.I_OTH], ib[Lo.I_OACT] = online_seed, cancel_taps, 1
         ib[Lo.I_OWIN], ib[Lo.I_OJUMP] = refit_window, int(bool(refit_weights))
         ib[Lo.I_PHP] = phasor_pairs
+        ib[Lo.I_LSYNC] = line_sync
         # sizes and modes first: the float layout follows from them (layout._shapes, its one definition)
         self.shapes = dict(zip(Lo.State._fields, Lo.section_shapes(ib), strict=True))
         offsets = np.zeros(Lo.N_SECTIONS + 1, dtype=np.int64)

@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "fc12537cbb0f5004"
+KERNELS_DIGEST = "ee57ff8c6aeefb9e"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -31,7 +31,8 @@ I_OACT = 27  # online identification active (1) or paused (0: no noise, the mode
 I_OWIN = 28  # the refit's record: samples of one identification it holds (0: no least-squares refit)
 I_OJUMP = 29  # the refit also solves the feedforward weights on its record (1) or leaves them to adapt (0)
 I_PHP = 30  # the filtered reference from the path's complex gain: sine/cosine reference pairs P (0: the FIR)
-I_OFF = 31  # offsets of the float sections start here
+I_LSYNC = 31  # "lines" synchronised to the tachometer: speed points G of the Kalman gain's schedule (0: fixed)
+I_OFF = 32  # offsets of the float sections start here
 
 # ---- float sections ------------------------------------------------------------------------------------
 #: The controller's state as typed views of ``fb``, one field per float section, in section order (the
@@ -65,8 +66,8 @@ State = namedtuple(
         "px",  # [mpsmc] AR predictor history and horizon (L, N + p)
         "Kx",  # [mpsmc] "lines": model-state gain (M, n)
         "Kdx",  # [mpsmc] "lines": oscillator-state gain (M, L, 2K)
-        "ocs",  # [mpsmc] "lines": cos, sin of each line's rotation per sample (K, 2)
-        "okg",  # [mpsmc] "lines": steady-state Kalman gain (2K,)
+        "ocs",  # [mpsmc] "lines": cos, sin of each line's rotation per sample (K, 2); this tick's when synchronised
+        "okg",  # [mpsmc] "lines": steady-state Kalman gain (2K,); this tick's, from the schedule, when synchronised
         "xo",  # [mpsmc] "lines": oscillator prior (L, 2K)
         "xfo",  # [mpsmc] "lines": its filtered estimate (L, 2K)
         "hl",  # [health] sensor health, one row per sensor (L, N_HL), health monitoring only
@@ -90,6 +91,18 @@ State = namedtuple(
         "phg",  # [phasor]
         "phw",  # [phasor]
         "phc",  # [phasor]
+        # the lines synchronised to the tachometer (``line_sync = "tach"``, :func:`~.mpsmc._lines_sync`): per
+        # line its frequency over the reference pair's and whether it is predicted, (K, 2); the pair's sine and
+        # cosine columns and its nominal rotation per sample, (N_SYS,); the last pair sample, whether there is
+        # one and the last rotation (N_SYST,); the Kalman gain's schedule, a speed ratio and the gain per row,
+        # (G, 1 + 2K); the first-move gain of the stacked disturbance prediction (M, N + 1, L); that prediction
+        # (N + 1, L)
+        "lsy",  # [mpsmc]
+        "sys",  # [mpsmc]
+        "syst",  # [mpsmc]
+        "okgs",  # [mpsmc]
+        "Kdd",  # [mpsmc]
+        "dz",  # [mpsmc]
     ],
 )
 (
@@ -134,6 +147,12 @@ State = namedtuple(
     S_PHG,
     S_PHW,
     S_PHC,
+    S_LSY,
+    S_SYS,
+    S_SYST,
+    S_OKGS,
+    S_KDD,
+    S_DZ,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -146,6 +165,12 @@ P_PMU, P_PDELTA = 14, 15  # predictor: NLMS step, regularisation of its normalis
 P_UKEEP = 16  # MPSMC: U_j = ukeep U_{j-1} + dU_j (1 - input leak)
 P_STUCKN, P_RECOVN, P_ISOLR = 17, 18, 19  # sensor health: repeats = stuck, clean samples to recover, level ratio
 N_PAR = 20
+
+# ---- the lines synchronised to the tachometer: settings (section S_SYS) and state (S_SYST) ----------
+SY_SIN, SY_COS, SY_W = 0, 1, 2  # the reference pair's columns; its rotation per sample at the nominal speed
+N_SYS = 3
+SY_S, SY_C, SY_HAVE, SY_DPHI = 0, 1, 2, 3  # the last pair sample (sine, cosine), whether it is set, the rotation
+N_SYST = 4
 
 # ---- sensor health (section S_HL, one row per sensor) -----------------------------------------------
 H_STATUS, H_REASON, H_STUCK, H_CLEAN, H_LAST, H_MS, H_REF, H_NISO, H_FIRST, H_CHANGE = range(10)
@@ -260,7 +285,12 @@ def _shapes(ib):
     refit = ((Ls - 1 + cap if cap else 0, M + L + R if cap else 0), og)
     P = ib[I_PHP]
     phasor = ((P, L if P else 0, M if P else 0, 4 if P else 0), (P, 2 if P else 0), (Ls if P else 0, 2 if P else 0))
-    return head + tail + ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0)) + refit + phasor
+    G = ib[I_LSYNC]
+    ks, N1 = (ib[I_NLINE], ib[I_HOR] + 1) if G else (0, 0)
+    sync = ((ks, 2 if G else 0), (N_SYS if G else 0,), (N_SYST if G else 0,), (G, 1 + 2 * ks if G else 0))
+    horizon = ((M if G else 0, N1, L if G else 0), (N1, L if G else 0))
+    online = ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0))
+    return head + tail + online + refit + phasor + sync + horizon
 
 
 @_inline
@@ -321,6 +351,12 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_PHG).reshape(sh[S_PHG]),
         _sec(ib, fb, S_PHW).reshape(sh[S_PHW]),
         _sec(ib, fb, S_PHC).reshape(sh[S_PHC]),
+        _sec(ib, fb, S_LSY).reshape(sh[S_LSY]),
+        _sec(ib, fb, S_SYS),
+        _sec(ib, fb, S_SYST),
+        _sec(ib, fb, S_OKGS).reshape(sh[S_OKGS]),
+        _sec(ib, fb, S_KDD).reshape(sh[S_KDD]),
+        _sec(ib, fb, S_DZ).reshape(sh[S_DZ]),
     )
 
 

@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
+import math
+
 from .codes import PRED_AR, PRED_HOLD, PRED_LINES
 from .common import _four, _inline, _jit
-from .layout import A_ISO, H_STATUS, I_NAE, I_PRED, P_PDELTA, P_PMU, P_UKEEP
+from .layout import (
+    A_ISO,
+    H_STATUS,
+    I_LSYNC,
+    I_NAE,
+    I_PRED,
+    P_PDELTA,
+    P_PMU,
+    P_UKEEP,
+    SY_C,
+    SY_COS,
+    SY_DPHI,
+    SY_HAVE,
+    SY_S,
+    SY_SIN,
+    SY_W,
+)
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "fc12537cbb0f5004"
+KERNELS_DIGEST = "ee57ff8c6aeefb9e"
 
 
 @_inline
@@ -70,16 +88,61 @@ def predict_horizon(kind, pc, px, d, mu, delta):
     _predict(kind, pc, px, d, mu, delta)
 
 
+@_inline
+def _lines_sync(st, r, t):
+    """This tick's rotation of every line and Kalman gain, from the tachometer (``line_sync = "tach"``).
+
+    Every modelled line is a shaft order, so it turns by ``lsy[k, 0]`` times the reference pair's turn per
+    sample; that turn is the angle from the pair's last sample (sin, cos) to this one, Δφ = atan2(s1 c0 - c1 s0,
+    c1 c0 + s1 s0), exact for any speed law as long as |Δφ| < π.  The first sample after a reset takes the
+    nominal turn.  The Kalman gain is interpolated linearly in the speed ratio Δφ / Δφ_nominal between the
+    rows of the schedule ``okgs`` (each the steady-state gain of the bank frozen at that speed), held at its
+    ends outside them.
+    """
+    sys, syst, lsy, okgs, ocs, kg = st.sys, st.syst, st.lsy, st.okgs, st.ocs, st.okg
+    s1, c1 = r[t, int(sys[SY_SIN])], r[t, int(sys[SY_COS])]
+    dphi = sys[SY_W]
+    if syst[SY_HAVE] != 0.0:
+        s0, c0 = syst[SY_S], syst[SY_C]
+        dphi = math.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
+    syst[SY_S], syst[SY_C], syst[SY_HAVE], syst[SY_DPHI] = s1, c1, 1.0, dphi
+    for k in range(ocs.shape[0]):
+        a = lsy[k, 0] * dphi
+        ocs[k, 0] = math.cos(a)
+        ocs[k, 1] = math.sin(a)
+    rho = dphi / sys[SY_W]
+    G, k2 = okgs.shape[0], kg.shape[0]
+    i, f = 0, 0.0
+    if G > 1:
+        if rho >= okgs[G - 1, 0]:
+            i, f = G - 2, 1.0
+        elif rho > okgs[0, 0]:
+            while okgs[i + 1, 0] <= rho:
+                i += 1
+            f = (rho - okgs[i, 0]) / (okgs[i + 1, 0] - okgs[i, 0])
+    for j in range(k2):
+        if f == 0.0:
+            kg[j] = okgs[i, 1 + j]
+        else:
+            kg[j] = okgs[i, 1 + j] + f * (okgs[i + 1, 1 + j] - okgs[i, 1 + j])
+
+
 @_jit
-def _lines_feedback(st, L, M, n):
+def _lines_feedback(ib, st, r, t, L, M, n):
     """Output-disturbance MPSMC, feedback part (``predictor = "lines"``), into ``yfb`` (M,).
 
     δ = e_{t-1} - ŷ_{t-1} (the measured error less the parallel model's output X[:L]) corrects each sensor's
     oscillator prior xo_l by the steady-state Kalman gain, xf_l = xo_l + k_o (δ_l - Ho xo_l); then
     U_t = -Kx X - Σ_l Kdx[:, l] xf_l (the horizon prediction is folded into Kdx) and xo_l <- Φo xf_l.
+    Synchronised to the tachometer (:func:`_lines_sync`) the rotations and the gain are this tick's, and the
+    prediction d̂_{t+i} = (Ho ⊙ mask) Φo^{i+1} xf_l, i = 0..N, is formed at this tick's speed (held over the
+    horizon) and weighed by Kdd: U_t = -Kx X - Σ_{i,l} Kdd[:, i, l] d̂_{t+i, l}.
     """
     eprev, yfb, X = st.eprev, st.yfb, st.E
     Kx, Kdx, ocs, kg, xo, xf = st.Kx, st.Kdx, st.ocs, st.okg, st.xo, st.xfo
+    sync = ib[I_LSYNC] != 0
+    if sync:
+        _lines_sync(st, r, t)
     k2 = kg.shape[0]
     hl = st.hl
     for l in range(L):
@@ -90,6 +153,8 @@ def _lines_feedback(st, L, M, n):
             v = 0.0
         for j in range(k2):
             xf[l, j] = xo[l, j] + kg[j] * v
+    if sync:
+        _lines_sync_prediction(st, L)
     for m0 in range(0, M, 4):  # four actuators' sums side by side (each in its own order: the same bits)
         k, m1, m2, m3 = _four(m0, M)
         a0 = a1 = a2 = a3 = 0.0
@@ -99,13 +164,23 @@ def _lines_feedback(st, L, M, n):
             a1 += Kx[m1, c] * x
             a2 += Kx[m2, c] * x
             a3 += Kx[m3, c] * x
-        for l in range(L):
-            for j in range(k2):
-                x = xf[l, j]
-                a0 += Kdx[m0, l, j] * x
-                a1 += Kdx[m1, l, j] * x
-                a2 += Kdx[m2, l, j] * x
-                a3 += Kdx[m3, l, j] * x
+        if sync:
+            Kdd, dz = st.Kdd, st.dz
+            for i in range(dz.shape[0]):
+                for l in range(L):
+                    x = dz[i, l]
+                    a0 += Kdd[m0, i, l] * x
+                    a1 += Kdd[m1, i, l] * x
+                    a2 += Kdd[m2, i, l] * x
+                    a3 += Kdd[m3, i, l] * x
+        else:
+            for l in range(L):
+                for j in range(k2):
+                    x = xf[l, j]
+                    a0 += Kdx[m0, l, j] * x
+                    a1 += Kdx[m1, l, j] * x
+                    a2 += Kdx[m2, l, j] * x
+                    a3 += Kdx[m3, l, j] * x
         yfb[m0] = -a0
         if k > 1:
             yfb[m1] = -a1
@@ -119,6 +194,25 @@ def _lines_feedback(st, L, M, n):
             a, b = xf[l, 2 * k], xf[l, 2 * k + 1]
             xo[l, 2 * k] = c * a - s * b
             xo[l, 2 * k + 1] = s * a + c * b
+
+
+@_inline
+def _lines_sync_prediction(st, L):
+    """d̂_{t+i, l} (``dz``, (N + 1, L)): the predicted lines of each sensor's filtered state turned i + 1
+    times by this tick's rotations."""
+    xf, ocs, lsy, dz = st.xfo, st.ocs, st.lsy, st.dz
+    N1 = dz.shape[0]
+    for l in range(L):
+        for i in range(N1):
+            dz[i, l] = 0.0
+        for k in range(ocs.shape[0]):
+            if lsy[k, 1] == 0.0:  # modelled, not predicted: the feedforward owns it
+                continue
+            c, s = ocs[k, 0], ocs[k, 1]
+            a, b = xf[l, 2 * k], xf[l, 2 * k + 1]
+            for i in range(N1):
+                a, b = c * a - s * b, s * a + c * b
+                dz[i, l] += a
 
 
 @_jit
@@ -157,11 +251,11 @@ def _lines_model_step(st, L, M, n, nae):
 
 
 @_inline
-def _mpsmc_output(ib, st, L, M, n):
+def _mpsmc_output(ib, st, r, t, L, M, n):
     """The MPSMC feedback drive ``yfb`` (M,): the lines law (:func:`_lines_feedback`), or eq. 24 on the error
     state with the lumped disturbance held (eq. 26) or predicted over the horizon (:func:`_predict`)."""
     if ib[I_PRED] == PRED_LINES:
-        _lines_feedback(st, L, M, n)
+        _lines_feedback(ib, st, r, t, L, M, n)
         return
     par, yfb = st.par, st.yfb
     E, Eold, U, Kz, Kd, A, B, dh = st.E, st.Eold, st.U, st.Kz, st.Kd, st.A, st.B, st.dh

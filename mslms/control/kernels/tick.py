@@ -27,7 +27,7 @@ from .online_id import _online_model, _probe
 from .smc import _smc_output, _smc_surface
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "fc12537cbb0f5004"
+KERNELS_DIGEST = "ee57ff8c6aeefb9e"
 
 
 @_inline
@@ -74,7 +74,7 @@ def _output(cfg, ib, st, r, t, y_out):
     if fbl == FB_SMC:
         _smc_output(st, M, L)
     elif fbl == FB_MPSMC:
-        _mpsmc_output(ib, st, L, M, n)
+        _mpsmc_output(ib, st, r, t, L, M, n)
     else:
         for m in range(M):
             st.yfb[m] = 0.0
