@@ -28,6 +28,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"mslms: error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
+#: what ``mslms compare`` runs by default (then the scene's variants)
+DEFAULT_COMPARE = "off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms"
+
+
 def parse_override(text: str) -> tuple[str, object]:
     """``key=value`` with a TOML value (``mu=0.02``, ``filtered=true``, ``name="x"``); bare words are strings."""
     key, sep, raw = text.partition("=")
@@ -102,11 +106,15 @@ def _cmd_run(args) -> int:
 def _cmd_compare(args) -> int:
     from . import api
 
-    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    given = DEFAULT_COMPARE if args.controllers is None else args.controllers
+    names = [c.strip() for c in given.split(",") if c.strip()]
     if not names:
         raise UsageError("--controllers needs at least one name, e.g. off,fxlms,mpsm-lms")
     _check_workers(args)
-    comparison = api.compare(_scene(args), names, progress=not args.no_progress, workers=args.workers)
+    scene = _scene(args)
+    if args.controllers is None:  # the algorithms, then the scene's own variants (e.g. fxlms-all)
+        names += [v.name for v in scene.variants]
+    comparison = api.compare(scene, names, progress=not args.no_progress, workers=args.workers)
     out = Path(args.out)
     figures = comparison.save(out, figures=not args.no_figures, overwrite=args.overwrite)
     print(comparison.table())
@@ -330,8 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("scene")
     pc.add_argument(
         "--controllers",
-        default="off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms",
-        help="comma-separated controller names (default: off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms)",
+        help=f"comma-separated controller or scene-variant names (default: {DEFAULT_COMPARE} and the scene's "
+        "[variants.NAME], e.g. fxlms-all)",
     )
     pc.add_argument(
         "--workers",

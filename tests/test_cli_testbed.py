@@ -385,3 +385,33 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_in_one_line(tmp_path, capsys
     err = capsys.readouterr().err.strip()
     assert "sim.on_s" in err and "GiB" in err and "\n" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_compare_runs_the_scenes_variants_by_default_and_a_variant_runs_by_name(monkeypatch, tmp_path):
+    """``mslms compare`` without --controllers: the six algorithms then the scene's variants (gearbox_mesh's
+    fxlms-all, every line referenced); ``--controller fxlms-all`` runs the variant's scene."""
+    from mslms.testbed.testbed import Testbed
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_compare(self, names, **kw):
+        seen["names"] = list(names)
+        seen["scenes"] = {n: self.with_controller(n).scene for n in names}
+        raise Stop
+
+    monkeypatch.setattr(Testbed, "compare", fake_compare)
+    mesh = str(REPO / "scenes" / "gearbox_mesh.toml")
+    with pytest.raises(Stop):
+        main(["compare", mesh, "--out", str(tmp_path / "c"), "--no-progress"])
+    assert seen["names"] == ["off", "lms", "fxlms", "sm-lms1", "sm-lms2", "mpsm-lms", "fxlms-all"]
+    fa = seen["scenes"]["fxlms-all"]
+    assert fa.controller.name == "fxlms" and fa.reference.all_lines and len(fa.reference_orders) == 15
+    assert not seen["scenes"]["fxlms"].reference.all_lines
+    monkeypatch.setattr(Testbed, "run", lambda self, **kw: (_ for _ in ()).throw(Stop(self.scene)))
+    with pytest.raises(Stop) as stopped:
+        main(["run", mesh, "--controller", "fxlms-all", "--out", str(tmp_path / "r"), "--no-progress"])
+    assert stopped.value.args[0].reference.all_lines
+    assert main(["run", mesh, "--controller", "fxlms-most", "--out", str(tmp_path / "x")]) == 2

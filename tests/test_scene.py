@@ -344,3 +344,58 @@ def test_with_controller_unknown_name_lists_valid():
         s.with_controller("bogus")
     for name in CONTROLLERS:
         assert name in str(info.value)
+
+
+# ---- reference.all_lines and [variants.NAME] -------------------------------------------------------------
+def _lines_oracle(teeth: int, harmonics: int, sideband_orders: int) -> set[float]:
+    """Every line of a mesh with ``harmonics`` harmonics, each with sidebands ±1..``sideband_orders``."""
+    return {float(k * teeth + p) for k in range(1, harmonics + 1) for p in range(-sideband_orders, sideband_orders + 1)}
+
+
+def test_all_lines_references_every_mesh_line_as_a_shaft_order():
+    """gearbox_mesh: 3 harmonics of 31 teeth, AM to the 1st order and FM 0.1 rad (its 2nd Bessel sideband,
+    J2(0.1) = 1.2e-3 of J0, is the last above 1e-3): sidebands ±1 and ±2, 15 lines; realistic adds AM of the 2nd
+    order and ±3 (21 lines).  The listed references stay first, in their order."""
+    mesh = load_scene(REPO / "scenes" / "gearbox_mesh.toml", [("reference.all_lines", True)])
+    assert mesh.reference_orders[:3] == (31.0, 62.0, 93.0)
+    assert set(mesh.reference_orders) == _lines_oracle(31, 3, 2) and len(mesh.reference_orders) == 15
+    real = load_scene(REPO / "scenes" / "gearbox_realistic.toml", [("reference.all_lines", True)])
+    assert set(real.reference_orders) == _lines_oracle(31, 3, 3) and len(real.reference_orders) == 21
+    plain = load_scene(REPO / "scenes" / "gearbox_mesh.toml")
+    assert plain.reference_orders == (31.0, 62.0, 93.0)
+
+
+def test_a_variant_runs_by_its_name_with_its_overrides():
+    scene = load_scene(REPO / "scenes" / "gearbox_realistic.toml")
+    assert [v.name for v in scene.variants] == ["fxlms-all"]
+    v = scene.with_controller("fxlms-all")
+    assert v.controller.name == "fxlms" and v.controller.params["mu"] == 0.002
+    assert v.reference.all_lines and len(v.reference_orders) == 21
+    assert v.plant == scene.plant and v.excitation == scene.excitation  # it shares the plant and the path
+    routed = load_scene(REPO / "scenes" / "gearbox_realistic.toml", [("controller.mu", 0.001)], "fxlms-all")
+    assert routed.controller.params["mu"] == 0.001  # the command line wins over the variant
+    again = scene_from_mapping(v.to_dict())  # a saved scene.json keeps the variants
+    assert again.variants == scene.variants
+
+
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        ({"controller": "fxlms", "plant.mass_scale": 1.2}, "section one of reference, controller"),
+        ({"controller": "nope"}, r"variants.x.controller = 'nope' is invalid"),
+        ({"controller": "fxlms", "controller.nonsense": 1}, "unknown key controller.nonsense"),
+        ({"controller": "fxlms", "reference.all_lines": 3}, "reference.all_lines = 3 must be true or false"),
+    ],
+)
+def test_a_bad_variant_fails_at_load_naming_it(table, match):
+    data = tomllib.loads((REPO / "scenes" / "gearbox_mesh.toml").read_text())
+    data["variants"] = {"x": table}
+    with pytest.raises(SceneError, match=match):
+        scene_from_mapping(data, "s.toml")
+
+
+def test_a_variant_may_not_take_a_controllers_name():
+    data = tomllib.loads((REPO / "scenes" / "gearbox_mesh.toml").read_text())
+    data["variants"] = {"fxlms": {"controller": "fxlms"}}
+    with pytest.raises(SceneError, match="must not be a controller's"):
+        scene_from_mapping(data, "s.toml")

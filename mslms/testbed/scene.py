@@ -23,7 +23,7 @@ import numpy as np
 
 from ..control.lms import REFERENCE_FILTERS
 from ..control.online import SCHEMES, OnlinePath
-from ..signals.gearmesh import mesh_orders
+from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, mesh_orders
 from .fault_kinds import ACTUATOR_FAULTS, SENSOR_FAULTS
 from .resources import find_model, find_scene, shipped_scenes
 
@@ -151,6 +151,9 @@ class ReferenceSection:
     harmonics: list[int] = field(default_factory=lambda: [1, 2, 3])
     shaft_orders: list[float] = field(default_factory=list)
     quadrature: bool = True
+    # also reference every line of the excitation (each mesh harmonic and sideband, a shaft order): the fully
+    # referenced feedforward, the honest baseline of a multispectral feedback
+    all_lines: bool = False
 
     def check(self, err):
         if not self.harmonics and not self.shaft_orders:
@@ -340,6 +343,9 @@ class Fault:
 
 
 _NAMED_TABLES = ("faults", "changes")  # sections of [SECTION.NAME] tables
+#: the sections a [variants.NAME] table may override: a variant shares the scene's plant, excitation and
+#: identified path, and changes only what the controller sees and does
+VARIANT_SECTIONS = ("reference", "controller")
 PLANT_CHANGES = ("mass", "stiffness", "damping", "actuator_gain")  # what a [changes.NAME] table scales
 
 
@@ -380,6 +386,17 @@ SECTIONS: dict[str, type] = {
 
 
 @dataclass(frozen=True, kw_only=True)
+class Variant:
+    """A named controller setting of the scene (``[variants.NAME]``): a registered controller and overrides
+    of the reference and controller sections, run by that name wherever a controller is named (``--controller
+    NAME``, ``mslms compare --controllers ...,NAME``); e.g. ``fxlms-all``, FxLMS with every line referenced."""
+
+    name: str
+    controller: str
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scene:
     name: str
     description: str
@@ -394,12 +411,35 @@ class Scene:
     transmissibility: TransmissibilitySection
     faults: tuple[Fault, ...] = ()
     changes: tuple[Change, ...] = ()
+    variants: tuple[Variant, ...] = ()
 
     @property
     def reference_orders(self) -> tuple[float, ...]:
-        """The shaft orders the tachometer references: the mesh harmonics' (teeth x k), then the shaft orders."""
+        """The shaft orders the tachometer references: the mesh harmonics' (teeth x k), then the shaft orders,
+        then with ``reference.all_lines`` every other line of the excitation (:func:`excitation_orders`)."""
         r = self.reference
-        return tuple(mesh_orders(self.excitation.teeth, tuple(r.harmonics))) + tuple(r.shaft_orders)
+        listed = tuple(float(o) for o in mesh_orders(self.excitation.teeth, tuple(r.harmonics))) + tuple(r.shaft_orders)
+        if not r.all_lines:
+            return listed
+        return listed + tuple(o for o in excitation_orders(self.excitation) if o not in listed)
+
+    def with_variant(self, name: str, **params) -> Scene:
+        """The scene as its variant ``name`` runs it: the variant's overrides through the router, its controller,
+        then ``params`` (see :meth:`with_controller`)."""
+        v = next((v for v in self.variants if v.name == name), None)
+        if v is None:
+            raise SceneError(f"{self.path or '<scene>'}: no variant {name!r}; the scene's: {self.variant_names}")
+        where = self.path or "<scene>"
+        own = [(k, val) for k, val in v.overrides if is_controller_parameter(k)]
+        rest = [(k, val) for k, val in v.overrides if not is_controller_parameter(k)]
+        data = {k: val for k, val in self.to_dict().items() if k != "variants"}  # the variant's own parse
+        base = scene_from_mapping(data, where, rest)
+        own_params = {k.partition(".")[2]: val for k, val in own}
+        return replace(base.with_controller(v.controller, **(own_params | params)), variants=self.variants)
+
+    @property
+    def variant_names(self) -> str:
+        return ", ".join(v.name for v in self.variants) or "none"
 
     @property
     def active_faults(self) -> tuple[Fault, ...]:
@@ -427,16 +467,22 @@ class Scene:
             out["faults"] = {f.name: {k: v for k, v in asdict(f).items() if k != "name"} for f in self.faults}
         if self.changes:
             out["changes"] = {c.name: {k: v for k, v in asdict(c).items() if k != "name"} for c in self.changes}
+        if self.variants:
+            out["variants"] = {v.name: {"controller": v.controller, **dict(v.overrides)} for v in self.variants}
         return out
 
     def with_controller(self, name: str, **params) -> Scene:
-        """The same scene with another controller: the scene's parameters that it has, then ``params``."""
+        """The same scene with another controller: the scene's parameters that it has, then ``params``; a
+        variant's name runs the variant (:meth:`with_variant`)."""
         from ..control import CONTROLLERS
 
+        if any(v.name == name for v in self.variants):
+            return self.with_variant(name, **params)
         if name != "off" and name not in CONTROLLERS:
+            extra = f"; the scene's variants: {self.variant_names}" if self.variants else ""
             raise SceneError(
                 f"{self.path or '<scene>'}: controller {name!r} is invalid; must be one of off, "
-                f"{', '.join(CONTROLLERS)}"
+                f"{', '.join(CONTROLLERS)}{extra}"
             )
         valid = {f.name for f in fields(CONTROLLERS[name].Params)} if name != "off" else set()
         tuned = self.controller.tuning.get(name, {})
@@ -546,9 +592,9 @@ def scene_from_mapping(
             tuning.setdefault(algo, {})[param] = value
             continue
         data.setdefault(section, {})[name] = value
-    unknown = sorted(set(data) - {"scene", *_NAMED_TABLES, *SECTIONS})
+    unknown = sorted(set(data) - {"scene", "variants", *_NAMED_TABLES, *SECTIONS})
     if unknown:
-        valid = ", ".join(("scene", *SECTIONS, *_NAMED_TABLES))
+        valid = ", ".join(("scene", *SECTIONS, *_NAMED_TABLES, "variants"))
         raise SceneError(f"{where}: unknown section [{unknown[0]}]; valid: {valid}")
     head = data.get("scene", {})
     if not isinstance(head, dict):
@@ -570,7 +616,7 @@ def scene_from_mapping(
         )
     faults = _faults(data.get("faults", {}), sections["plant"], where)
     changes = _changes(data.get("changes", {}), where)
-    return Scene(
+    scene = Scene(
         name=str(head.get("name", Path(where).stem)),
         description=str(head.get("description", "")),
         path=origin or (where if where != "<scene>" else ""),
@@ -578,6 +624,56 @@ def scene_from_mapping(
         changes=changes,
         **sections,
     )
+    if "variants" in data:
+        scene = replace(scene, variants=_variants(data["variants"], scene, where))
+    return scene
+
+
+def _variants(raw, scene: Scene, where: str) -> tuple[Variant, ...]:
+    """``[variants.NAME]`` tables: ``controller`` (a registered name) and ``"section.key" = value`` overrides of
+    the reference and controller sections; each variant is built once here, so a bad key fails at load."""
+    from ..control import CONTROLLERS
+
+    if not isinstance(raw, dict):
+        raise SceneError(f"{where}: [variants] must be a table of [variants.NAME] tables, got {raw!r}")
+    out = []
+    for name, table in raw.items():
+        label = f"{where}: variants.{name}"
+        if name == "off" or name in CONTROLLERS:
+            raise SceneError(f"{label}: a variant's name must not be a controller's (off, {', '.join(CONTROLLERS)})")
+        if not isinstance(table, dict) or table.get("controller") not in CONTROLLERS:
+            raise SceneError(
+                f"{label}.controller = {table.get('controller') if isinstance(table, dict) else table!r} is "
+                f"invalid; must be one of {', '.join(CONTROLLERS)}"
+            )
+        overrides = []
+        for key, value in table.items():
+            if key == "controller":
+                continue
+            section, _, rest = key.partition(".")
+            if section not in VARIANT_SECTIONS or not rest:
+                raise SceneError(
+                    f'{label}: key {key!r} is invalid; a variant sets "section.key" = value with section one '
+                    f"of {', '.join(VARIANT_SECTIONS)} (it shares the scene's plant and identified path)"
+                )
+            overrides.append((key, value))
+        v = Variant(name=name, controller=table["controller"], overrides=tuple(overrides))
+        replace(scene, variants=(v,)).with_variant(name)  # checked now, before any run
+        out.append(v)
+    return tuple(out)
+
+
+def excitation_orders(x: ExcitationSection) -> tuple[float, ...]:
+    """The shaft orders of every line of the excitation (each mesh harmonic with a non-zero amplitude and its
+    significant sidebands, :meth:`~mslms.signals.gearmesh.GearMeshGenerator.lines`), ascending."""
+    spec = GearMeshSpec(
+        teeth=x.teeth,
+        harmonic_amplitudes_n=tuple(x.harmonic_amplitudes_n),
+        am_depth=tuple(x.am_depth),
+        fm_index_rad=tuple(x.fm_index_rad),
+    )
+    gen = GearMeshGenerator(spec, SpeedProfile(kind="constant", shaft_hz=1.0), 1000.0)
+    return tuple(float(ln.freq_hz) for ln in gen.lines())  # at 1 rev/s a line's frequency is its order
 
 
 def _named_tables(raw, cls, section: str, keys: str, where: str) -> list:
