@@ -97,3 +97,29 @@ def test_run_warns_when_mpsmc_feedback_is_predicted_unstable(capsys, lam, warns)
     if warns:
         assert f"lam={lam:g}" in err[0] and "spectral radius" in err[0] and "mslms design" in err[0]
         assert "--auto-lam" in err[0]
+
+
+def test_design_of_synchronised_lines_reports_the_loop_at_every_speed_of_its_schedule(tmp_path, capsys):
+    """bench with a 25 -> 30 Hz ramp and MPSM-LMS's lines synchronised to the tachometer: design.json's
+    ``over_speed`` has one entry per row of the gain schedule (0.. 1.2 x, 9 speeds), the one at the nominal
+    speed is the loop of the nominal design, and the CLI prints the worst case over the range."""
+    out = tmp_path / "d"
+    sets = {
+        "controller.name": '"mpsm-lms"',
+        "controller.predictor": '"lines"',
+        "controller.line_sync": '"tach"',
+        "excitation.speed": '"ramp"',
+        "excitation.end_shaft_hz": 30.0,
+    }
+    assert main(["design", BENCH, "--out", str(out), *_sets(sets)]) == 0
+    text = capsys.readouterr().out
+    assert "over the speed range 1-1.2 x nominal (9 frozen speeds" in text
+    data = json.loads((out / "design.json").read_text())
+    speeds = data["over_speed"]
+    np.testing.assert_allclose([s["speed_ratio"] for s in speeds], np.linspace(1.0, 1.2, 9), rtol=0, atol=1e-9)
+    nominal = data["loop"][data["prediction_model"]]
+    assert speeds[0]["spectral_radius"] == pytest.approx(nominal["spectral_radius"], abs=1e-8)
+    assert speeds[0]["modulus_margin"] == pytest.approx(nominal["modulus_margin"], abs=1e-6)
+    # the loop does change with the speed (the slowest pole is the path model's own, which it does not move)
+    assert len({s["modulus_margin"] for s in speeds}) == len(speeds)
+    assert all(s["spectral_radius"] < 1.0 for s in speeds)

@@ -136,3 +136,35 @@ def test_a_run_summary_carries_the_order_domain_figures_and_their_floors():
                 assert abs(att - dft) < 0.5, (tone["label"], s, att, dft)
                 compared += 1
     assert compared > 0
+
+
+def test_the_compare_table_marks_a_line_whose_worst_sensor_is_at_its_floor():
+    """The mark follows the worst sensor's own near_floor flag (not another sensor's), one footnote."""
+    from mslms.testbed.evaluate import compare_table
+
+    def summary(att: dict, near: dict) -> dict:
+        tone = {
+            "label": "1xGM",
+            "freq_hz": 930.0,
+            "attenuation_db": att,
+            "order_domain": {"attenuation_db": att, "floor_db": att, "near_floor": near},
+        }
+        return {
+            "scene": "s",
+            "tones": [tone],
+            "broadband_attenuation_db": {"a": 1.0, "b": 2.0},
+            "effort": {"rms_v": 0.5},
+            "diverged": False,
+        }
+
+    table = compare_table(
+        {
+            "x": summary({"a": 40.0, "b": 20.0}, {"a": True, "b": False}),  # the loud foot at its floor only
+            "y": summary({"a": 40.0, "b": 20.0}, {"a": False, "b": True}),  # the worst foot at its floor
+        }
+    )
+    row = next(line for line in table.splitlines() if line.startswith("1xGM"))
+    assert row.endswith("30.0 / 20.0     30.0 / 20.0*")
+    assert table.splitlines()[-1].startswith("* the worst sensor's line is within 3 dB of its measurement floor")
+    plain = compare_table({"x": summary({"a": 40.0, "b": 20.0}, {"a": True, "b": False})})
+    assert "*" not in plain

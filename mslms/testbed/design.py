@@ -112,6 +112,9 @@ class DesignReport:
     change_db: dict[str, np.ndarray]  # per model: (n_lines, L)
     referenced: np.ndarray  # (n_lines,) bool: the feedforward of mpsm-lms acts there too
     auto_tried: list | None = None
+    # lines synchronised to the tachometer: per frozen speed of the gain schedule (ratio to nominal), the loop
+    # on the prediction model, (ratio, spectral radius, modulus margin)
+    over_speed: list | None = None
 
     @property
     def analysis(self) -> la.LoopAnalysis:
@@ -167,6 +170,12 @@ class DesignReport:
                 },
                 "sigma_max_db": np.round(a.sigma_max_db, 3).tolist(),
             },
+            "over_speed": None
+            if self.over_speed is None
+            else [
+                {"speed_ratio": round(r, 9), "spectral_radius": round(rho, 8), "modulus_margin": round(mm, 6)}
+                for r, rho, mm in self.over_speed
+            ],
             "lambda_search": None
             if self.auto_tried is None
             else [
@@ -196,6 +205,7 @@ class DesignReport:
             f"{a.spectral_radius:.6f}{dc}, modulus margin {a.modulus_margin:.4f} "
             f"(max |S| {np.max(a.sigma_max_db):.1f} dB)",
             *([f"  [{'; '.join(other)}]"] if other else []),
+            *([self._over_speed_line()] if self.over_speed else []),
             "predicted change of each line, dB (negative = lower; * = referenced, the feedforward acts too)",
             head,
         ]
@@ -205,6 +215,18 @@ class DesignReport:
             cells = "".join(f"{_fmt(v):>13}" for v in ch[i])
             out.append(f"{lb + mark:<12}{self.lines.freqs_hz[i]:>9.1f}{cells}")
         return "\n".join(out)
+
+    def _over_speed_line(self) -> str:
+        """One line: the loop frozen at each speed of the synchronised lines' gain schedule, the worst case."""
+        sp = self.over_speed
+        r_rho, rho, _ = max(sp, key=lambda t: t[1])
+        r_mm, _, mm = min(sp, key=lambda t: t[2])
+        state = "stable at every one" if rho < 1.0 else "UNSTABLE at some"
+        return (
+            f"over the speed range {sp[0][0]:.4g}-{sp[-1][0]:.4g} x nominal ({len(sp)} frozen speeds of the gain "
+            f"schedule): {state}; worst spectral radius {rho:.6f} (at {r_rho:.4g} x), worst modulus margin "
+            f"{mm:.4f} (at {r_mm:.4g} x)"
+        )
 
 
 def _fmt(v) -> str:
@@ -252,6 +274,13 @@ def design_scene(
         dtype=bool,
     )
     params = ctrl.controllers[0].params if hasattr(ctrl, "controllers") else ctrl.params
+    over_speed = None
+    sync = getattr(ctrl, "design", None)
+    if getattr(sync, "schedule", None) is not None and sync.schedule.shape[0] > 1:
+        over_speed = []
+        for ratio in sync.schedule[:, 0]:  # the loop frozen at each speed the schedule was designed for
+            a = la.analyse_loop(models[PREDICTION_MODEL], la.mpsmc_lines_feedback(sync.at_speed(ratio)), fs, n_freq)
+            over_speed.append((float(ratio), float(a.spectral_radius), float(a.modulus_margin)))
     return DesignReport(
         scene=scene.name,
         controller=name,
@@ -266,6 +295,7 @@ def design_scene(
         change_db=change,
         referenced=referenced,
         auto_tried=tried,
+        over_speed=over_speed,
     )
 
 

@@ -274,17 +274,35 @@ def compare_table(summaries: dict[str, dict]) -> str:
     first = next(iter(summaries.values()))
     head = f"{'line':<12}{'f, Hz':>9}" + "".join(f"{n:>16}" for n in names)
     out = [f"{first['scene']}: per-tone attenuation, dB: mean over sensors / worst sensor", head]
+    marked = False
     for i, t in enumerate(first["tones"]):
-        cells = "".join(f"{_mean_worst(summaries[n]['tones'][i]['attenuation_db']):>16}" for n in names)
+        cells = ""
+        for n in names:
+            tone = summaries[n]["tones"][i]
+            near = _worst_near_floor(tone)
+            marked |= near
+            cells += f"{_mean_worst(tone['attenuation_db']):>15}{'*' if near else ' '}"
         out.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
-    cells = "".join(f"{_mean_worst(summaries[n]['broadband_attenuation_db']):>16}" for n in names)
+    cells = "".join(f"{_mean_worst(summaries[n]['broadband_attenuation_db']):>15} " for n in names)
     out.append(f"{'broadband':<12}{'':>9}{cells}")
     out.append(
         f"{'rms drive V':<21}"
         + "".join(f"{(summaries[n]['effort'] or {}).get('rms_v', 0.0) or 0.0:>16.2f}" for n in names)
     )
     out.append(f"{'diverged':<21}" + "".join(f"{('YES' if summaries[n]['diverged'] else 'no'):>16}" for n in names))
+    if marked:
+        out.append(
+            f"* the worst sensor's line is within {NEAR_FLOOR_DB:g} dB of its measurement floor (shaft-angle "
+            "domain): the record shows no more there"
+        )
     return "\n".join(out)
+
+
+def _worst_near_floor(tone: dict) -> bool:
+    """Whether the sensor with the lowest attenuation of ``tone`` is within NEAR_FLOOR_DB of its floor."""
+    near = (tone.get("order_domain") or {}).get("near_floor") or {}
+    vals = {s: v for s, v in tone["attenuation_db"].items() if v is not None}
+    return bool(vals) and bool(near.get(min(vals, key=vals.get)))
 
 
 def _mean_worst(per_sensor: dict) -> str:
