@@ -143,6 +143,22 @@ def test_compiled_equals_python_with_the_phasor_filtered_reference(gearbox, name
     assert c_co.phasor_pairs == 3 and np.any(c_co.filtered_reference())
 
 
+@pytest.mark.parametrize("variant", ["mpsm-lms", "fxlms-all"])
+def test_compiled_equals_python_for_synchronised_lines_and_every_line_referenced(variant):
+    """gearbox_runup's MPSM-LMS (lines synchronised to the tachometer, the Kalman gain scheduled over the
+    run-up) and its fxlms-all variant (every line a reference), with the speed ramping inside the run."""
+    over = [*SHORT, *FEATURES, ("excitation.ramp_start_s", 0.05), ("excitation.ramp_duration_s", 0.1)]
+    tb = Testbed(load_scene(REPO / "scenes" / "gearbox_runup.toml", over))
+    py, _ = _runs(tb, variant, "python")
+    co, c_co = _runs(tb, variant, "compiled")
+    _assert_same(py, co)
+    assert not c_co.diverged
+    if variant == "mpsm-lms":
+        assert c_co.params.line_sync == "tach" and c_co.design.schedule.shape[0] == 9
+    else:
+        assert c_co.n_refs == 30  # 15 lines of the run-up scene as sine/cosine pairs
+
+
 def _one_shot_reference(tb: Testbed):
     """What Testbed.run records, computed the plain way: inputs generated at once, one Python-loop call for
     the off window, one per weight snapshot for the on window (the weights read after each)."""

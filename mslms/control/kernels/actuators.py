@@ -7,7 +7,7 @@ from .common import _inline
 from .layout import A_ISO, P_DRVLIM, P_HI, P_LO
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 @_inline

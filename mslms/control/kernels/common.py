@@ -5,7 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 # No reference counting inside the kernels: they never allocate, and NRT's atomic incref/decref on every

@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -96,13 +96,15 @@ State = namedtuple(
         # cosine columns and its nominal rotation per sample, (N_SYS,); the last pair sample, whether there is
         # one and the last rotation (N_SYST,); the Kalman gain's schedule, a speed ratio and the gain per row,
         # (G, 1 + 2K); the first-move gain of the stacked disturbance prediction (M, N + 1, L); that prediction
-        # (N + 1, L)
+        # (N + 1, L); the turns of this tick's predicted lines over the horizon, cos and sin of (i + 1) ω_k,
+        # and below them one sensor's filtered state, cosine and sine parts: (2, N + 2, K)
         "lsy",  # [mpsmc]
         "sys",  # [mpsmc]
         "syst",  # [mpsmc]
         "okgs",  # [mpsmc]
         "Kdd",  # [mpsmc]
         "dz",  # [mpsmc]
+        "ltab",  # [mpsmc]
     ],
 )
 (
@@ -153,6 +155,7 @@ State = namedtuple(
     S_OKGS,
     S_KDD,
     S_DZ,
+    S_LTAB,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -288,7 +291,7 @@ def _shapes(ib):
     G = ib[I_LSYNC]
     ks, N1 = (ib[I_NLINE], ib[I_HOR] + 1) if G else (0, 0)
     sync = ((ks, 2 if G else 0), (N_SYS if G else 0,), (N_SYST if G else 0,), (G, 1 + 2 * ks if G else 0))
-    horizon = ((M if G else 0, N1, L if G else 0), (N1, L if G else 0))
+    horizon = ((M if G else 0, N1, L if G else 0), (N1, L if G else 0), (2 if G else 0, N1 + 1 if G else 0, ks))
     online = ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0))
     return head + tail + online + refit + phasor + sync + horizon
 
@@ -357,6 +360,7 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_OKGS).reshape(sh[S_OKGS]),
         _sec(ib, fb, S_KDD).reshape(sh[S_KDD]),
         _sec(ib, fb, S_DZ).reshape(sh[S_DZ]),
+        _sec(ib, fb, S_LTAB).reshape(sh[S_LTAB]),
     )
 
 

@@ -25,7 +25,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 @_inline
@@ -199,20 +199,31 @@ def _lines_feedback(ib, st, r, t, L, M, n):
 @_inline
 def _lines_sync_prediction(st, L):
     """d̂_{t+i, l} (``dz``, (N + 1, L)): the predicted lines of each sensor's filtered state turned i + 1
-    times by this tick's rotations."""
-    xf, ocs, lsy, dz = st.xfo, st.ocs, st.lsy, st.dz
+    times by this tick's rotations.  The turns cos, sin of (i + 1) ω_k are tabled once for every sensor, and
+    each sensor's state is copied beside them as contiguous cosine and sine parts (``ltab``), so the sums
+    over the lines are independent, contiguous multiply-adds rather than a chain of rotations."""
+    xf, ocs, lsy, dz, tab = st.xfo, st.ocs, st.lsy, st.dz, st.ltab
     N1 = dz.shape[0]
-    for l in range(L):
+    K = ocs.shape[0]
+    for k in range(K):
+        c, s = ocs[k, 0], ocs[k, 1]
+        if lsy[k, 1] == 0.0:  # modelled, not predicted (the feedforward owns it): no turn, no term
+            c = s = 0.0
+        a, b = c, s  # the turn by (i + 1) ω_k, i = 0
         for i in range(N1):
-            dz[i, l] = 0.0
-        for k in range(ocs.shape[0]):
-            if lsy[k, 1] == 0.0:  # modelled, not predicted: the feedforward owns it
-                continue
-            c, s = ocs[k, 0], ocs[k, 1]
-            a, b = xf[l, 2 * k], xf[l, 2 * k + 1]
-            for i in range(N1):
-                a, b = c * a - s * b, s * a + c * b
-                dz[i, l] += a
+            tab[0, i, k] = a
+            tab[1, i, k] = b
+            a, b = c * a - s * b, s * a + c * b
+    tc, ts = tab[0], tab[1]
+    for l in range(L):
+        for k in range(K):
+            tc[N1, k] = xf[l, 2 * k]
+            ts[N1, k] = xf[l, 2 * k + 1]
+        for i in range(N1):
+            acc = 0.0
+            for k in range(K):
+                acc += tc[i, k] * tc[N1, k] - ts[i, k] * ts[N1, k]
+            dz[i, l] = acc
 
 
 @_jit

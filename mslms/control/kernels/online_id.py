@@ -71,7 +71,7 @@ from .noise import _gauss
 from .refit import REFIT_MIN_RATIO, _refit_slice
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 @_inline

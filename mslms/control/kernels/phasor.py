@@ -7,7 +7,7 @@ import numpy as np
 from .common import _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 #: the phasor filtered reference refreshes a pair's gains when its frequency has moved by more than this over

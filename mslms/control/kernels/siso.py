@@ -26,7 +26,7 @@ from .layout import (
 from .tick import _diverge
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "ee57ff8c6aeefb9e"
+KERNELS_DIGEST = "e0119dd124bdfd37"
 
 
 @_inline
