@@ -279,7 +279,8 @@ class ReferenceController:
 
     def _sync_turn(self, r) -> None:
         """Lines synchronised to the tachometer: the pair's turn since its last sample (the nominal one at the
-        first), every line turning ratio_k times as much, the Kalman gain interpolated in the speed ratio."""
+        first), every shaft line turning ratio_k times as much (a fixed line by its own turn), the Kalman gain
+        interpolated in the speed ratio."""
         sy = self.sync
         s1, c1 = r[sy["sin"]], r[sy["cos"]]
         if self.pair_prev is None:
@@ -290,8 +291,8 @@ class ReferenceController:
         self.pair_prev = (s1, c1)
         K2 = self.Phio.shape[0]
         self.Phio = np.zeros((K2, K2))
-        for k, ratio in enumerate(sy["ratios"]):
-            a = ratio * dphi
+        for k, (ratio, turn) in enumerate(zip(sy["ratios"], sy["turns"], strict=True)):
+            a = ratio * dphi if ratio else turn
             self.Phio[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
         rho = dphi / sy["w0"]
         self.ko = np.array([np.interp(rho, sy["speeds"], g) for g in sy["gains"].T])
@@ -581,6 +582,7 @@ def lines_design(
     line_sync="fixed",
     sync_reference=None,
     speed_range=(1.0, 1.0),
+    fixed_hz=(),
     **_,
 ):
     """Gains of the "lines" law from the ARX coefficients ``a``, ``b``, by simulating the model.
@@ -589,7 +591,8 @@ def lines_design(
     from a stacked least-squares problem [Hs; sqrt(lam) I], the Kalman gain by iterating the Riccati
     recursion to its fixed point.  Modelled lines: lines_hz and feedforward_hz merged; with a feedforward
     its lines are modelled, not predicted.  Synchronised to the tachometer (``line_sync = "tach"``) the
-    gain is that fixed point at each speed of the schedule: 9 ratios evenly over ``speed_range`` and 1.
+    gain is that fixed point at each speed of the schedule: 9 ratios evenly over ``speed_range`` and 1, with
+    the lines of ``fixed_hz`` where they are at every speed.
     """
     A, B, nae = arx_error_state(a, b, min_error_lags=1)
     n, M = B.shape
@@ -645,13 +648,15 @@ def lines_design(
         lo, hi = speed_range
         speeds = np.unique(np.concatenate([np.linspace(lo, hi, 9), [1.0]])) if hi > lo else np.ones(1)
         sin_col, cos_col, pair_hz = sync_reference
+        fixed = np.array([any(abs(x - y) < 1e-6 for y in fixed_hz) for x in f])  # lines no shaft order moves
         sync = dict(
             sin=sin_col,
             cos=cos_col,
             w0=2 * np.pi * pair_hz / fs_hz,
-            ratios=f / pair_hz,
+            ratios=np.where(fixed, 0.0, f / pair_hz),
+            turns=np.where(fixed, 2 * np.pi * f / fs_hz, 0.0),
             speeds=speeds,
-            gains=np.array([gain(bank(rho * f)) for rho in speeds]),
+            gains=np.array([gain(bank(np.where(fixed, f, rho * f))) for rho in speeds]),
         )
     return dict(
         A=A,

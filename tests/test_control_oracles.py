@@ -238,6 +238,29 @@ CASES = [
         False,
         True,
     ),
+    # and with a line no shaft order moves (an accessory drive's, fixed_hz): it turns at its own rate
+    (
+        "mpsmc-lines-tach-fixed-siso",
+        "mpsmc",
+        2,
+        1,
+        1,
+        dict(
+            alpha=2.0,
+            horizon=6,
+            lam=0.5,
+            predictor="lines",
+            predictor_q=1e-3,
+            lines_hz=(0.06, 0.09, 0.137),
+            fs_hz=1.0,
+            line_sync="tach",
+            sync_reference=(0, 1, 0.03),
+            speed_range=(0.9, 1.25),
+            fixed_hz=(0.137,),
+        ),
+        False,
+        True,
+    ),
 ]
 CASE_IDS = [c[0] for c in CASES]
 

@@ -416,3 +416,46 @@ def test_imports_numpy_scipy_only():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+# ---- accessory lines: fixed frequencies, no shaft order ---------------------------------------------------
+def test_accessory_lines_have_their_amplitude_at_their_frequency_whatever_the_shaft_does():
+    """Two accessory lines beside a mesh whose shaft drifts: the force less the same generator's without
+    them is exactly the two sinusoids (DFT over whole periods of both: the set amplitudes to 1e-12), the mesh
+    part is untouched bit for bit, chunked = one-shot, and lines() does not list them (no shaft order)."""
+    sp = SpeedProfile(kind="drift", shaft_hz=F0, drift_rel_rms=0.01, drift_time_s=0.2, seed=3)
+    acc = dict(accessory_hz=(250.0, 1375.0), accessory_n=(40.0, 7.0))
+    with_acc = GearMeshGenerator(quiet(**acc), sp, FS)
+    without = GearMeshGenerator(quiet(), sp, FS)
+    n = 16000  # 200 periods of 250 Hz, 1100 of 1375 Hz
+    a, b = with_acc.next(n), without.next(n)
+    assert np.array_equal(a.shaft_angle_rad, b.shaft_angle_rad)
+    extra = a.force_n - b.force_n
+    t = np.arange(n) / FS
+    for f, amp in zip(acc["accessory_hz"], acc["accessory_n"], strict=True):
+        got = 2.0 * abs(np.exp(-2j * np.pi * f * t) @ extra) / n
+        assert got == pytest.approx(amp, rel=1e-12)
+    chunked = GearMeshGenerator(quiet(**acc), sp, FS)
+    parts = np.concatenate([chunked.next(m).force_n for m in (1, 999, 7000, 8000)])
+    assert np.array_equal(parts, a.force_n)
+    assert [ln.label for ln in with_acc.accessory_lines()] == ["acc1", "acc2"]
+    assert all(ln.kind == "accessory" for ln in with_acc.accessory_lines())
+    assert [ln.freq_hz for ln in with_acc.lines()] == [ln.freq_hz for ln in without.lines()]
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(accessory_hz=(100.0,), accessory_n=()), "one amplitude per accessory_hz"),
+        (dict(accessory_hz=(0.0,), accessory_n=(1.0,)), "frequencies > 0"),
+        (dict(accessory_hz=(100.0,), accessory_n=(-1.0,)), "accessory_n"),
+    ],
+)
+def test_bad_accessory_lines_are_refused_naming_the_key(kw, match):
+    with pytest.raises(ValueError, match=match):
+        quiet(**kw)
+
+
+def test_an_accessory_line_over_nyquist_is_refused():
+    with pytest.raises(ValueError, match="accessory_hz has 12000 Hz, not under fs_hz / 2"):
+        GearMeshGenerator(quiet(accessory_hz=(12000.0,), accessory_n=(1.0,)), SpeedProfile(shaft_hz=F0), FS)

@@ -296,3 +296,28 @@ def test_gain_schedule_rows_are_the_riccati_fixed_point_at_their_speed():
 def test_bad_synchronisation_is_refused_naming_it(kw, match):
     with pytest.raises(ValueError, match=match):
         sync_ctrl(siso_model(), **kw)
+
+
+def test_a_fixed_line_keeps_its_frequency_in_the_schedule_and_turns_at_its_own_rate():
+    """LINES[2] (250 Hz) declared fixed (an accessory line): every row of the schedule is the Riccati fixed
+    point of the bank with the other two lines at ρ f and it at f; its ratio is 0 and its own turn 2π f / fs;
+    ``fixed`` without synchronisation is refused."""
+    fixed = [False, False, True]
+    d = design_mpsmc_lines(
+        siso_model(), 2.0, 10, 1e-3, LINES, [True] * 3, 1e-3, FS, sync_hz=PAIR_HZ, speed_range=(1.0, 1.2), fixed=fixed
+    )
+    assert d.ratios[2] == 0.0 and d.fixed_turns[2] == pytest.approx(2 * np.pi * 250.0 / FS, rel=1e-15)
+    np.testing.assert_allclose(d.ratios[:2], np.array(LINES[:2]) / PAIR_HZ)
+    rho, *gain = d.schedule[-1]
+    assert rho == pytest.approx(1.2)
+    f = np.array([LINES[0] * rho, LINES[1] * rho, LINES[2]])
+    Phi = np.zeros((6, 6))
+    for k, x in enumerate(2 * np.pi * f / FS):
+        Phi[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[np.cos(x), -np.sin(x)], [np.sin(x), np.cos(x)]]
+    P, Ho = np.eye(6), d.Ho
+    for _ in range(20000):
+        P = Phi @ (P - np.outer(P @ Ho, Ho @ P) / (Ho @ P @ Ho + 1.0)) @ Phi.T + 1e-3 * np.eye(6)
+    np.testing.assert_allclose(gain, P @ Ho / (Ho @ P @ Ho + 1.0), rtol=1e-8)
+    np.testing.assert_allclose(d.at_speed(1.2).lines_hz, f)
+    with pytest.raises(ValueError, match="fixed lines apply to lines synchronised"):
+        design_mpsmc_lines(siso_model(), 2.0, 10, 1e-3, LINES, [True] * 3, 1e-3, FS, fixed=fixed)

@@ -399,3 +399,16 @@ def test_a_variant_may_not_take_a_controllers_name():
     data["variants"] = {"fxlms": {"controller": "fxlms"}}
     with pytest.raises(SceneError, match="must not be a controller's"):
         scene_from_mapping(data, "s.toml")
+
+
+@pytest.mark.parametrize(
+    "sets, match",
+    [
+        ([("excitation.accessory_hz", [700.0])], r"excitation.accessory_n = \[\] is invalid; must be one amplitude"),
+        ([("excitation.accessory_hz", [-5.0]), ("excitation.accessory_n", [1.0])], "accessory_hz = \\[-5.0\\]"),
+        ([("excitation.accessory_hz", [700.0]), ("excitation.accessory_n", [-1.0])], "amplitudes >= 0 N"),
+    ],
+)
+def test_bad_accessory_lines_are_one_line_errors_naming_the_key(sets, match):
+    with pytest.raises(SceneError, match=match):
+        load_scene(REPO / "scenes" / "gearbox_mesh.toml", sets)

@@ -530,3 +530,25 @@ def test_line_predicting_feedback_takes_the_unreferenced_sidebands_off():
     att = {t["label"]: t["attenuation_db"]["foot_force:z"] for t in summarize(r)["tones"]}
     assert min(att[k] for k in att if "xS" in k) > 20.0, att
     assert min(att[k] for k in att if "xS" not in k) > 40.0, att
+
+
+def test_an_accessory_line_no_reference_carries_is_measured_and_only_the_modelling_feedback_takes_it():
+    """bench + an accessory line at 180 Hz (not a shaft order of the 25 Hz shaft): summary.json lists it
+    (``order`` None) with its DFT and its own angle-domain figure (equal at this constant frequency), the
+    controller's line set gets it as a fixed line; FxLMS, whose references cannot carry it, leaves it within
+    3 dB, MPSM-LMS's lines law takes it down by more than 20 dB."""
+    acc = [("excitation.accessory_hz", [180.0]), ("excitation.accessory_n", [30.0]), ("sim.on_s", 0.6)]
+    tb = Testbed(bench(*acc))
+    lf = tb.line_frequencies(10000.0)
+    assert lf["fixed_hz"] == (180.0,) and 180.0 in lf["lines_hz"]
+    got = {}
+    for name in ("fxlms", "mpsm-lms"):
+        s = summarize(simulate(tb.scene.with_controller(name)))
+        tone = next(t for t in s["tones"] if t["label"] == "acc1")
+        assert tone["order"] is None and tone["freq_hz"] == 180.0
+        att = tone["attenuation_db"]["foot_force:z"]
+        od = tone["order_domain"]["attenuation_db"]["foot_force:z"]
+        if tone["order_domain"]["floor_db"]["foot_force:z"] - od > 20.0:
+            assert od == pytest.approx(att, abs=0.5)
+        got[name] = att
+    assert abs(got["fxlms"]) < 3.0 and got["mpsm-lms"] > 20.0, got

@@ -104,6 +104,10 @@ class _MPSMCBase(Controller):
     speed_range : (float, float), optional
         With ``line_sync = "tach"``: the lowest and highest shaft speed over the nominal one the run can
         reach (default (1, 1)); the Kalman gain is scheduled over it.
+    fixed_hz : sequence of float, optional
+        With ``line_sync = "tach"``: lines of ``lines_hz`` that keep their frequency whatever the shaft does
+        (no shaft order, e.g. an accessory drive's): they turn at their own rate.  Ignored with fixed lines
+        (every line is fixed then).
 
     Other predictors ignore them.
     """
@@ -119,6 +123,7 @@ class _MPSMCBase(Controller):
         fs_hz=None,
         sync_reference=None,
         speed_range=(1.0, 1.0),
+        fixed_hz=None,
         **kwargs,
     ):
         self.lines_hz = None if lines_hz is None else tuple(float(f) for f in np.ravel(lines_hz))
@@ -126,6 +131,7 @@ class _MPSMCBase(Controller):
         self.fs_hz = None if fs_hz is None else float(fs_hz)
         self.sync_reference = sync_reference
         self.speed_range = speed_range
+        self.fixed_hz = () if fixed_hz is None else tuple(float(f) for f in np.ravel(fixed_hz))
         super().__init__(*args, **kwargs)
 
     def _design(self):
@@ -211,6 +217,9 @@ class _MPSMCBase(Controller):
             self.fs_hz,
             sync_hz=None if sync is None else sync[2],
             speed_range=self.speed_range,
+            fixed=None
+            if sync is None
+            else [bool(np.any(np.isclose(x, self.fixed_hz, rtol=0, atol=1e-6))) for x in lines],
         )
         self.design = d
         self._n_error_lags = d.n_error_lags
@@ -226,7 +235,7 @@ class _MPSMCBase(Controller):
         }
         if sync is not None:
             arrays |= {
-                "lsy": np.column_stack([d.ratios, d.predicted.astype(float)]),
+                "lsy": np.column_stack([d.ratios, d.predicted.astype(float), d.fixed_turns]),
                 "sys": np.array([sync[0], sync[1], 2.0 * np.pi * sync[2] / d.fs_hz]),
                 "okgs": d.schedule,
                 "Kdd": d.Kdd,
@@ -265,6 +274,7 @@ class _MPSMCBase(Controller):
                     sync_reference=list(self._sync_pair()),
                     speed_range=list(self.design.speed_range),
                     schedule_points=int(self.design.schedule.shape[0]),
+                    fixed_hz=self.design.lines_hz[self.design.fixed].tolist(),
                 )
         return out
 

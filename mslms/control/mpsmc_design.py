@@ -163,6 +163,9 @@ class MPSMCLinesDesign:
     schedule : ndarray, shape (G, 1 + 2K)
         Per row a speed ratio (rising, 1 among them) and the steady-state Kalman gain of the bank frozen at
         that speed (``ko`` is the row at 1); shape (0, 1 + 2K) for fixed lines.
+    fixed : ndarray of bool, shape (K,)
+        Synchronised: the lines that keep their frequency whatever the shaft does (lines no tachometer
+        reference describes, e.g. an accessory drive's); all False for fixed-frequency designs.
     """
 
     A: np.ndarray
@@ -189,24 +192,41 @@ class MPSMCLinesDesign:
     sync_hz: float | None = None
     speed_range: tuple[float, float] = (1.0, 1.0)
     schedule: np.ndarray | None = None
+    fixed: np.ndarray | None = None
 
     @property
     def ratios(self) -> np.ndarray:
         """Each line's frequency over the synchronising reference pair's (K,): its turn per sample is this
-        times the pair's (fixed lines: over the first line's)."""
-        return self.lines_hz / (self.sync_hz if self.sync_hz is not None else self.lines_hz[0])
+        times the pair's; 0 for a line that keeps its frequency (``fixed``; unsynchronised designs: over the
+        first line's)."""
+        r = self.lines_hz / (self.sync_hz if self.sync_hz is not None else self.lines_hz[0])
+        return np.where(self._fixed, 0.0, r)
+
+    @property
+    def fixed_turns(self) -> np.ndarray:
+        """Each fixed line's turn per sample, rad (0 for the lines that follow the shaft), (K,)."""
+        return np.where(self._fixed, 2.0 * np.pi * self.lines_hz / self.fs_hz, 0.0)
+
+    @property
+    def _fixed(self) -> np.ndarray:
+        return np.zeros(self.lines_hz.size, bool) if self.fixed is None else self.fixed
+
+    def frequencies_at(self, ratio: float) -> np.ndarray:
+        """The lines (Hz) at ``ratio`` times the nominal speed: the shaft's lines move, the fixed ones stay."""
+        return np.where(self._fixed, self.lines_hz, self.lines_hz * ratio)
 
     def at_speed(self, ratio: float) -> MPSMCLinesDesign:
         """The law frozen at ``ratio`` times the nominal speed: every line there, the Kalman gain the schedule
         gives there (interpolated as the kernel does), Psi and Kdx for that speed; the model's gains stay.
         What :mod:`~mslms.control.loop_analysis` closes around the plant at one speed of the range."""
         ratio = check_float("ratio", ratio, 0.0, low_open=True)
-        f = self.lines_hz * ratio
+        f = self.frequencies_at(ratio)
         Phio, Ho = oscillator_bank(f, self.fs_hz)
         sched = self.schedule if self.schedule is not None and self.schedule.shape[0] else None
         ko = self.ko if sched is None else np.array([np.interp(ratio, sched[:, 0], c) for c in sched[:, 1:].T])
         Psi, Kdx = _horizon_gains(Phio, Ho, self.predicted, self.Kdd, self.Psi.shape[0] - 1)
         radius = float(np.max(np.abs(np.linalg.eigvals(Phio - np.outer(Phio @ ko, Ho)))))
+        # frozen: every line is then a fixed line of the loop analysed
         return replace(self, lines_hz=f, Phio=Phio, ko=ko, Psi=Psi, Kdx=Kdx, observer_radius=radius)
 
 
@@ -267,6 +287,7 @@ def design_mpsmc_lines(
     fs_hz: float = 1.0,
     sync_hz: float | None = None,
     speed_range=(1.0, 1.0),
+    fixed=None,
 ) -> MPSMCLinesDesign:
     """Design the output-disturbance MPSMC with a line predictor (see :class:`MPSMCLinesDesign`), at fixed
     frequencies or synchronised to the tachometer.
@@ -298,6 +319,9 @@ def design_mpsmc_lines(
         The lowest and highest speed over the nominal one the scene reaches (synchronised lines only):
         the schedule's rows are :data:`SCHEDULE_POINTS` ratios evenly over it and 1; every line and the pair
         must stay under fs/2 over it, and the observer must be stable at each row.
+    fixed : array_like of bool, shape (K,), optional
+        Synchronised only: the lines that keep their frequency (not shaft orders: an accessory drive's line
+        no tachometer reference describes); default none.
 
     Raises
     ------
@@ -367,8 +391,13 @@ def design_mpsmc_lines(
         )
     Psi, Kdx = _horizon_gains(Phio, Ho, mask, Kdd, N)
     schedule, rng = np.zeros((0, 1 + Ho.size)), (1.0, 1.0)
+    fx = np.zeros(f.size, bool) if fixed is None else np.asarray(fixed, bool).ravel()
+    if fx.shape != f.shape:
+        raise ValueError(f"fixed must have one flag per line ({f.size}), got shape {np.shape(fixed)}")
+    if fx.any() and sync_hz is None:
+        raise ValueError("fixed lines apply to lines synchronised to the tachometer (sync_hz=...); got no sync_hz")
     if sync_hz is not None:
-        schedule, rng, observer_radius = _gain_schedule(f, fs_hz, q, ko, observer_radius, sync_hz, speed_range)
+        schedule, rng, observer_radius = _gain_schedule(f, fx, fs_hz, q, ko, observer_radius, sync_hz, speed_range)
     return MPSMCLinesDesign(
         A=A,
         B=B,
@@ -394,10 +423,11 @@ def design_mpsmc_lines(
         sync_hz=None if sync_hz is None else float(sync_hz),
         speed_range=rng,
         schedule=schedule,
+        fixed=fx,
     )
 
 
-def _gain_schedule(f, fs_hz, q, ko, radius, sync_hz, speed_range):
+def _gain_schedule(f, fixed, fs_hz, q, ko, radius, sync_hz, speed_range):
     """(schedule (G, 1 + 2K), (low, high), the worst observer radius over it) of :func:`design_mpsmc_lines`."""
     sync_hz = check_float("sync_hz", sync_hz, 0.0, low_open=True)
     try:
@@ -406,7 +436,7 @@ def _gain_schedule(f, fs_hz, q, ko, radius, sync_hz, speed_range):
         raise ValueError(f"speed_range must be (low, high) speed ratios, got {speed_range!r}") from None
     if not (0.0 < lo <= 1.0 <= hi and np.isfinite(hi)):
         raise ValueError(f"speed_range must hold 1 with 0 < low <= 1 <= high, got ({lo:g}, {hi:g})")
-    top = max(float(f.max()), sync_hz) * hi
+    top = max(float(f[~fixed].max()) if (~fixed).any() else 0.0, sync_hz) * hi
     if not top < fs_hz / 2.0:
         raise ValueError(
             f"at {hi:g} times the nominal speed a line or the synchronising reference pair reaches {top:g} Hz, "
@@ -415,7 +445,7 @@ def _gain_schedule(f, fs_hz, q, ko, radius, sync_hz, speed_range):
     ratios = np.unique(np.concatenate([np.linspace(lo, hi, SCHEDULE_POINTS), [1.0]])) if hi > lo else np.ones(1)
     rows = []
     for rho in ratios:
-        k, r = (ko, radius) if rho == 1.0 else _steady_kalman(f * rho, fs_hz, q)
+        k, r = (ko, radius) if rho == 1.0 else _steady_kalman(np.where(fixed, f, f * rho), fs_hz, q)
         if not r < 1.0:
             raise ValueError(
                 f"lines_hz cannot be tracked at {rho:g} times the nominal speed with predictor_q={q:g} "

@@ -169,8 +169,13 @@ class GearMeshSpec:
         Once-per-revolution defect impact amplitude (N, >= 0; 0 = no defect).
     impact_width_s : float
         Width of the half-sine impact pulse (s, > 0; the generator requires >= 2 / fs when impacts are on).
+    accessory_hz : tuple of float, shape (J,)
+        Tonal forces at fixed frequencies not locked to the shaft (Hz, > 0): an accessory drive at its own
+        regulated speed, a stage on a shaft without a tachometer.  No tachometer reference carries them.
+    accessory_n : tuple of float, shape (J,)
+        Their amplitudes (N, >= 0), one per frequency; phases are drawn from the seed.
     seed : int
-        Seed of the noise stream (>= 0).
+        Seed of the noise stream and of the accessory lines' phases (>= 0).
     """
 
     teeth: int = 25
@@ -181,6 +186,8 @@ class GearMeshSpec:
     noise_rms_n: float = 20.0
     impact_n: float = 0.0
     impact_width_s: float = 2e-4
+    accessory_hz: tuple[float, ...] = ()
+    accessory_n: tuple[float, ...] = ()
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -208,6 +215,17 @@ class GearMeshSpec:
         set_(self, "noise_rms_n", check_float("noise_rms_n", self.noise_rms_n, 0.0))
         set_(self, "impact_n", check_float("impact_n", self.impact_n, 0.0))
         set_(self, "impact_width_s", check_float("impact_width_s", self.impact_width_s, 0.0, low_open=True))
+        acc_f = _check_float_tuple("accessory_hz", self.accessory_hz, 0.0)
+        acc_a = _check_float_tuple("accessory_n", self.accessory_n, 0.0)
+        if any(not f > 0.0 for f in acc_f):
+            raise ValueError(f"accessory_hz must hold frequencies > 0 Hz, got {self.accessory_hz!r}")
+        if len(acc_f) != len(acc_a):
+            raise ValueError(
+                f"accessory_n must hold one amplitude per accessory_hz frequency ({len(acc_f)}), "
+                f"got {self.accessory_n!r}"
+            )
+        set_(self, "accessory_hz", acc_f)
+        set_(self, "accessory_n", acc_a)
         set_(self, "seed", _check_seed("seed", self.seed))
 
     @property
@@ -245,7 +263,7 @@ class ToneLine:
         ``"1xGM"`` for mesh harmonics, ``"1xGM-2xS"`` for sidebands (harmonic k, shaft order p).
     freq_hz : float
         Line frequency, Hz.
-    kind : {"harmonic", "sideband"}
+    kind : {"harmonic", "sideband", "accessory"}
     amplitude_n : float
         Force amplitude of the line (N, including the live amplitude scale); NaN when unknown.
     """
@@ -293,6 +311,9 @@ class GearMeshGenerator:
                 f"impact_width_s must be >= 2/fs_hz = {2.0 / self.fs_hz:g} s when impact_n > 0, "
                 f"got {spec.impact_width_s:g}"
             )
+        high = [f for f in spec.accessory_hz if not f < self.fs_hz / 2.0]
+        if high:
+            raise ValueError(f"accessory_hz has {high[0]:g} Hz, not under fs_hz / 2 = {self.fs_hz / 2:g} Hz")
         self._amps = np.asarray(spec.harmonic_amplitudes_n, dtype=np.float64)
         self._phases = np.asarray(spec.harmonic_phases_rad, dtype=np.float64)
         if speed.kind == "drift":
@@ -313,6 +334,8 @@ class GearMeshGenerator:
         self._sidebands = True
         self._noise_rng = _rng(self.spec.seed, 1)
         self._drift_rng = _rng(self.speed.seed, 2)
+        # the accessory lines' phases: their own stream, so that adding them leaves every other draw alone
+        self._acc_phases = _rng(self.spec.seed, 3).uniform(0.0, 2.0 * np.pi, len(self.spec.accessory_hz))
 
     @property
     def sample_index(self) -> int:
@@ -459,6 +482,10 @@ class GearMeshGenerator:
             force += impacts
         if spec.noise_rms_n > 0.0:
             force += spec.noise_rms_n * self._noise_rng.standard_normal(n)
+        if spec.accessory_hz:
+            t = np.arange(self._index, self._index + n, dtype=np.float64) / self.fs_hz
+            for f_acc, a, ph in zip(spec.accessory_hz, spec.accessory_n, self._acc_phases, strict=True):
+                force += a * np.sin(2.0 * np.pi * f_acc * t + ph)
         if self._scale != 1.0:
             force *= self._scale
 
@@ -485,6 +512,15 @@ class GearMeshGenerator:
         for o, b in enumerate(fm, 1):
             phase += b * np.sin(o * theta)
         return np.fft.fft(env * np.exp(1j * phase)) / size
+
+    def accessory_lines(self) -> list[ToneLine]:
+        """The accessory lines (fixed frequencies, no shaft order): ``"acc1"``, ``"acc2"``, ... in the order of
+        ``spec.accessory_hz``, kind ``"accessory"``, amplitudes with the live amplitude scale."""
+        spec = self.spec
+        return [
+            ToneLine(label=f"acc{j + 1}", freq_hz=f, kind="accessory", amplitude_n=a * self._scale)
+            for j, (f, a) in enumerate(zip(spec.accessory_hz, spec.accessory_n, strict=True))
+        ]
 
     def lines(self, shaft_hz: float | None = None, max_sideband_order: int | None = None) -> list[ToneLine]:
         """Spectral lines of the mesh force at a constant shaft speed, sorted by frequency.

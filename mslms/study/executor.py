@@ -126,7 +126,9 @@ def run_point(task: dict) -> dict:
             summary = summarize(tb.run(progress=False))
         orders = tb.tachometer().orders
         rec["referenced"] = [
-            t["label"] for t in summary["tones"] if any(abs(t["order"] - o) <= 1e-6 * o for o in orders)
+            t["label"]
+            for t in summary["tones"]
+            if t["order"] is not None and any(abs(t["order"] - o) <= 1e-6 * o for o in orders)
         ]
         rec["summary"] = summary
         rec["status"] = "diverged" if summary["diverged"] else "ok"

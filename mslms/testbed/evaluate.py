@@ -100,6 +100,7 @@ def summarize(r: SimResult) -> dict:
                     },
                 }
             )
+    tones += _accessory_tones(r, off, on)
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
     t_conv = None
     if not r.diverged and r.n_samples - r.n_off > 0:
@@ -139,6 +140,41 @@ def summarize(r: SimResult) -> dict:
             "realtime_factor": round(sim_s / r.loop_wall_s, 3),
         },
     }
+
+
+def _accessory_tones(r: SimResult, off: slice, on: slice) -> list[dict]:
+    """The tones of the accessory lines under the control Nyquist frequency (fixed frequencies, no shaft
+    order: ``order`` is None): the single-bin DFT over whole periods of the line, and in its own angle domain
+    (the line's phase 2π f t in place of the shaft angle, :func:`~mslms.metrics.orders.order_amplitudes` at
+    order 1) with its floor, as the shaft orders have."""
+    x = r.scene.excitation
+    out = []
+    names = r.error_names
+    t = np.arange(r.error.shape[0]) / r.control_hz
+    for j, f in enumerate(x.accessory_hz):
+        if not f < 0.5 * r.control_hz:
+            continue
+        a_off = tone_amplitudes(r.error[off], np.array([f]), r.control_hz, fundamental_hz=f)
+        a_on = tone_amplitudes(r.error[on], np.array([f]), r.control_hz, fundamental_hz=f)
+        att = ratio_db(a_off, a_on, 1e-12)[0]
+        phase = 2.0 * np.pi * f * t
+        o_off = order_amplitudes(r.error[off], phase[off], np.ones(1), r.control_hz, with_floor=False)
+        o_on, floor_on = order_amplitudes(r.error[on], phase[on], np.ones(1), r.control_hz)
+        o_att, o_floor = ratio_db(o_off, o_on, 1e-12)[0], ratio_db(o_off, floor_on, 1e-12)[0]
+        out.append(
+            {
+                "label": f"acc{j + 1}",
+                "order": None,
+                "freq_hz": round(float(f), 4),
+                "attenuation_db": {s: finite_or_none(att[i]) for i, s in enumerate(names)},
+                "order_domain": {
+                    "attenuation_db": {s: finite_or_none(o_att[i]) for i, s in enumerate(names)},
+                    "floor_db": {s: finite_or_none(o_floor[i]) for i, s in enumerate(names)},
+                    "near_floor": {s: bool(o_att[i] >= o_floor[i] - NEAR_FLOOR_DB) for i, s in enumerate(names)},
+                },
+            }
+        )
+    return out
 
 
 def _faults(r: SimResult) -> dict | None:

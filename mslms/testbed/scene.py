@@ -119,12 +119,22 @@ class ExcitationSection:
     noise_rms_n: float = 0.0
     impact_n: float = 0.0
     impact_width_s: float = 2e-4
+    # tonal forces at fixed frequencies, not shaft orders (an accessory drive at its own regulated speed): no
+    # tachometer reference carries them
+    accessory_hz: list[float] = field(default_factory=list)
+    accessory_n: list[float] = field(default_factory=list)
 
     def check(self, err):
         if self.speed not in ("constant", "ramp", "drift"):
             err("speed", self.speed, "one of constant, ramp, drift")
         if self.speed == "ramp" and not self.end_shaft_hz > 0:
             err("end_shaft_hz", self.end_shaft_hz, "> 0 for a ramp")
+        if any(not f > 0 for f in self.accessory_hz):
+            err("accessory_hz", self.accessory_hz, "frequencies > 0 Hz")
+        if any(a < 0 for a in self.accessory_n):
+            err("accessory_n", self.accessory_n, "amplitudes >= 0 N")
+        if len(self.accessory_n) != len(self.accessory_hz):
+            err("accessory_n", self.accessory_n, f"one amplitude per accessory_hz frequency ({len(self.accessory_hz)})")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -126,6 +126,8 @@ class Testbed:
             noise_rms_n=x.noise_rms_n,
             impact_n=x.impact_n,
             impact_width_s=x.impact_width_s,
+            accessory_hz=tuple(x.accessory_hz),
+            accessory_n=tuple(x.accessory_n),
             seed=seed,
         )
         return GearMeshGenerator(spec, speed, physics_hz)
@@ -243,12 +245,15 @@ class Testbed:
         ``lines_hz``, ``feedforward_hz``, ``fs_hz`` for a controller that models known lines; for one that
         synchronises them to the tachometer (``line_sync = "tach"``) also ``sync_reference`` (the sine and
         cosine columns of the tachometer's lowest-order pair and its frequency at the nominal speed; None
-        without quadrature references) and ``speed_range`` (:meth:`speed_range`).  A fixed-frequency line
+        without quadrature references), ``speed_range`` (:meth:`speed_range`) and ``fixed_hz``: the accessory
+        lines (``excitation.accessory_hz``, among ``lines_hz``), which keep their frequency.  A fixed-frequency line
         predictor keeps the nominal lines: a run-up or a drifting speed moves them away."""
         x = self.scene.excitation
         lo, hi = self.speed_range()
         gen = self.excitation(control_hz * self.scene.sim.control_divider)
         lines = [ln.freq_hz for ln in gen.lines() if 0.0 < ln.freq_hz * hi < 0.5 * control_hz]
+        fixed = [ln.freq_hz for ln in gen.accessory_lines() if ln.freq_hz < 0.5 * control_hz]
+        lines += fixed
         tach = self.tachometer()
         referenced = [o * x.shaft_hz for o in tach.orders]
         ff = [f for f in lines if any(abs(f - r) <= 1e-9 * f for r in referenced)]
@@ -260,6 +265,7 @@ class Testbed:
             "fs_hz": float(control_hz),
             "sync_reference": sync,
             "speed_range": (lo, hi),
+            "fixed_hz": tuple(fixed),
         }
 
     def speed_range(self) -> tuple[float, float]:

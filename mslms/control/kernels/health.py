@@ -32,7 +32,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "e0119dd124bdfd37"
+KERNELS_DIGEST = "f75eaf5a0821894e"
 
 
 @_inline

@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "e0119dd124bdfd37"
+KERNELS_DIGEST = "f75eaf5a0821894e"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -92,7 +92,8 @@ State = namedtuple(
         "phw",  # [phasor]
         "phc",  # [phasor]
         # the lines synchronised to the tachometer (``line_sync = "tach"``, :func:`~.mpsmc._lines_sync`): per
-        # line its frequency over the reference pair's and whether it is predicted, (K, 2); the pair's sine and
+        # line its frequency over the reference pair's (0 for a fixed line), whether it is predicted and a fixed
+        # line's turn per sample, (K, 3); the pair's sine and
         # cosine columns and its nominal rotation per sample, (N_SYS,); the last pair sample, whether there is
         # one and the last rotation (N_SYST,); the Kalman gain's schedule, a speed ratio and the gain per row,
         # (G, 1 + 2K); the first-move gain of the stacked disturbance prediction (M, N + 1, L); that prediction
@@ -290,7 +291,7 @@ def _shapes(ib):
     phasor = ((P, L if P else 0, M if P else 0, 4 if P else 0), (P, 2 if P else 0), (Ls if P else 0, 2 if P else 0))
     G = ib[I_LSYNC]
     ks, N1 = (ib[I_NLINE], ib[I_HOR] + 1) if G else (0, 0)
-    sync = ((ks, 2 if G else 0), (N_SYS if G else 0,), (N_SYST if G else 0,), (G, 1 + 2 * ks if G else 0))
+    sync = ((ks, 3 if G else 0), (N_SYS if G else 0,), (N_SYST if G else 0,), (G, 1 + 2 * ks if G else 0))
     horizon = ((M if G else 0, N1, L if G else 0), (N1, L if G else 0), (2 if G else 0, N1 + 1 if G else 0, ks))
     online = ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0))
     return head + tail + online + refit + phasor + sync + horizon

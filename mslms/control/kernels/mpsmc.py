@@ -25,7 +25,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "e0119dd124bdfd37"
+KERNELS_DIGEST = "f75eaf5a0821894e"
 
 
 @_inline
@@ -92,12 +92,12 @@ def predict_horizon(kind, pc, px, d, mu, delta):
 def _lines_sync(st, r, t):
     """This tick's rotation of every line and Kalman gain, from the tachometer (``line_sync = "tach"``).
 
-    Every modelled line is a shaft order, so it turns by ``lsy[k, 0]`` times the reference pair's turn per
-    sample; that turn is the angle from the pair's last sample (sin, cos) to this one, Δφ = atan2(s1 c0 - c1 s0,
-    c1 c0 + s1 s0), exact for any speed law as long as |Δφ| < π.  The first sample after a reset takes the
-    nominal turn.  The Kalman gain is interpolated linearly in the speed ratio Δφ / Δφ_nominal between the
-    rows of the schedule ``okgs`` (each the steady-state gain of the bank frozen at that speed), held at its
-    ends outside them.
+    A modelled line that is a shaft order turns by ``lsy[k, 0]`` times the reference pair's turn per sample (a
+    fixed line, ``lsy[k, 0] = 0``, by its own ``lsy[k, 2]`` rad a sample).  The pair's turn is the angle from
+    its last sample (sin, cos) to this one, Δφ = atan2(s1 c0 - c1 s0, c1 c0 + s1 s0), exact for any speed law
+    as long as |Δφ| < π.  The first sample after a reset takes the nominal turn.  The Kalman gain is
+    interpolated linearly in the speed ratio Δφ / Δφ_nominal between the rows of the schedule ``okgs`` (each
+    the steady-state gain of the bank frozen at that speed), held at its ends outside them.
     """
     sys, syst, lsy, okgs, ocs, kg = st.sys, st.syst, st.lsy, st.okgs, st.ocs, st.okg
     s1, c1 = r[t, int(sys[SY_SIN])], r[t, int(sys[SY_COS])]
@@ -107,7 +107,7 @@ def _lines_sync(st, r, t):
         dphi = math.atan2(s1 * c0 - c1 * s0, c1 * c0 + s1 * s0)
     syst[SY_S], syst[SY_C], syst[SY_HAVE], syst[SY_DPHI] = s1, c1, 1.0, dphi
     for k in range(ocs.shape[0]):
-        a = lsy[k, 0] * dphi
+        a = lsy[k, 0] * dphi + lsy[k, 2]  # a shaft order turns with the shaft, a fixed line by its own rate
         ocs[k, 0] = math.cos(a)
         ocs[k, 1] = math.sin(a)
     rho = dphi / sys[SY_W]
