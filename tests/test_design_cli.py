@@ -123,3 +123,22 @@ def test_design_of_synchronised_lines_reports_the_loop_at_every_speed_of_its_sch
     # the loop does change with the speed (the slowest pole is the path model's own, which it does not move)
     assert len({s["modulus_margin"] for s in speeds}) == len(speeds)
     assert all(s["spectral_radius"] < 1.0 for s in speeds)
+
+
+def test_design_predicts_an_accessory_line_and_the_run_measures_it(tmp_path, capsys):
+    """bench + an accessory line at 180 Hz (no shaft order), MPSM-LMS's lines law: design.json lists it with
+    ``order`` null and a predicted change, and the run of the same scene measures that change within 1 dB."""
+    sets = {"excitation.accessory_hz": "[180.0]", "excitation.accessory_n": "[30.0]"}
+    out = tmp_path / "d"
+    assert main(["design", BENCH, "--controller", "mpsm-lms", "--out", str(out), *_sets(sets)]) == 0
+    assert "acc1" in capsys.readouterr().out
+    line = next(x for x in json.loads((out / "design.json").read_text())["lines"] if x["label"] == "acc1")
+    assert line["order"] is None and line["freq_hz"] == 180.0 and not line["referenced"]
+    run = tmp_path / "r"
+    argv = ["run", BENCH, "--controller", "mpsm-lms", "--out", str(run), "--no-figures", "--no-progress"]
+    assert main([*argv, *_sets(sets)]) == 0
+    tone = next(t for t in json.loads((run / "summary.json").read_text())["tones"] if t["label"] == "acc1")
+    m = json.loads((out / "design.json").read_text())["prediction_model"]
+    assert line["predicted_change_db"][m]["foot_force:z"] == pytest.approx(
+        -tone["attenuation_db"]["foot_force:z"], abs=1.0
+    )

@@ -52,7 +52,7 @@ class LineDisturbance:
     ----------
     labels : list of str
     orders : ndarray, shape (n_lines,)
-        Shaft orders of the lines.
+        Shaft orders of the lines (NaN for an accessory line, which is no shaft order).
     freqs_hz : ndarray, shape (n_lines,)
         At the mean shaft speed of the window.
     phasor : ndarray of complex, shape (n_lines, L)
@@ -92,7 +92,16 @@ def control_off_lines(scene: Scene) -> LineDisturbance:
     freqs = orders * shaft
     # the run's own rule: the metric picks the longest exact window of whole revolutions in the same half
     phasor, _ = tone_phasors(rec.error[half], freqs, control_hz, fundamental_hz=shaft)
-    return LineDisturbance(labels=[lb for lb, _ in lines], orders=orders, freqs_hz=freqs, phasor=phasor)
+    labels = [lb for lb, _ in lines]
+    # the accessory lines (no shaft order, order NaN): each over whole periods of its own, as the run has them
+    for ln in gen.accessory_lines():
+        if ln.freq_hz < 0.5 * control_hz:
+            p_acc, _ = tone_phasors(rec.error[half], np.array([ln.freq_hz]), control_hz, fundamental_hz=ln.freq_hz)
+            labels.append(ln.label)
+            orders = np.append(orders, np.nan)
+            freqs = np.append(freqs, ln.freq_hz)
+            phasor = np.vstack([phasor, p_acc])
+    return LineDisturbance(labels=labels, orders=orders, freqs_hz=freqs, phasor=phasor)
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,7 +157,7 @@ class DesignReport:
             "lines": [
                 {
                     "label": lb,
-                    "order": round(float(o), 6),
+                    "order": round(float(o), 6) if np.isfinite(o) else None,
                     "freq_hz": round(float(f), 4),
                     "referenced": bool(r),
                     "control_off_amplitude": {

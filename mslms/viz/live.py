@@ -501,9 +501,11 @@ class LiveSim:
             if 0 < ln.freq_hz < fs / 2
             and (ln.kind == "harmonic" or not np.isfinite(ln.amplitude_n) or ln.amplitude_n > 0)
         ]
-        if len(lines) > 12:  # keep the mesh harmonics, then the strongest sidebands
+        acc = [(ln.label, ln.freq_hz) for ln in self.gen.accessory_lines() if 0 < ln.freq_hz < fs / 2]
+        if len(lines) + len(acc) > 12:  # keep the mesh harmonics and the accessory lines, then the strongest
             strength = {ln.freq_hz: (ln.kind != "harmonic", -np.nan_to_num(ln.amplitude_n)) for ln in self.gen.lines()}
-            lines = sorted(sorted(lines, key=lambda lf: strength[lf[1]])[:12], key=lambda lf: lf[1])
+            lines = sorted(lines, key=lambda lf: strength[lf[1]])[: max(0, 12 - len(acc))]
+        lines = sorted(lines + acc, key=lambda lf: lf[1])
         if spectra or self._spectra is None or now - self._spectra_at >= SPECTRUM_PERIOD_S or self._spectra[3] != lines:
             self._spectra_at = now
             if self._err.filled >= SPECTRUM_N:
