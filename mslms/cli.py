@@ -32,6 +32,16 @@ class _Parser(argparse.ArgumentParser):
 DEFAULT_COMPARE = "off,lms,fxlms,sm-lms1,sm-lms2,mpsm-lms"
 
 
+def _progress(args) -> bool:
+    """Progress bars: asked for, refused, or (the default) only when stderr is a terminal, so that a batch
+    log or CI's output holds the summary lines, not hundreds of carriage-return updates."""
+    if getattr(args, "progress", False):
+        return True
+    if getattr(args, "no_progress", False):
+        return False
+    return sys.stderr.isatty()
+
+
 def parse_override(text: str) -> tuple[str, object]:
     """``key=value`` with a TOML value (``mu=0.02``, ``filtered=true``, ``name="x"``); bare words are strings."""
     key, sep, raw = text.partition("=")
@@ -95,7 +105,7 @@ def _cmd_run(args) -> int:
     from . import api
 
     scene = _scene(args, args.controller)
-    run = api.run(scene, progress=not args.no_progress)  # summarised: a run whose metrics fail writes nothing
+    run = api.run(scene, progress=_progress(args))  # summarised: a run whose metrics fail writes nothing
     out = Path(args.out)
     figures = run.save(out, figures=not args.no_figures, overwrite=args.overwrite)
     print(run.table())
@@ -114,7 +124,7 @@ def _cmd_compare(args) -> int:
     scene = _scene(args)
     if args.controllers is None:  # the algorithms, then the scene's own variants (e.g. fxlms-all)
         names += [v.name for v in scene.variants]
-    comparison = api.compare(scene, names, progress=not args.no_progress, workers=args.workers)
+    comparison = api.compare(scene, names, progress=_progress(args), workers=args.workers)
     out = Path(args.out)
     figures = comparison.save(out, figures=not args.no_figures, overwrite=args.overwrite)
     print(comparison.table())
@@ -256,7 +266,7 @@ def _cmd_sweep(args) -> int:
         out=args.out,
         workers=args.workers,
         scheduler=args.scheduler,
-        progress=not args.no_progress,
+        progress=_progress(args),
         figures=not args.no_figures,
     )
     print(res.table)
@@ -303,7 +313,13 @@ def _common(p, default_out: str) -> None:
     )
     p.add_argument("--strict", action="store_true", help="exit with code 3 when a controller diverged")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bars = p.add_mutually_exclusive_group()
+    bars.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress bars even when stderr is not a terminal (default: only on one)",
+    )
+    bars.add_argument("--no-progress", "--quiet", action="store_true", help="no progress bars (the summary lines stay)")
     p.add_argument(
         "--overwrite", action="store_true", help="write into an --out folder that holds another scene's results"
     )

@@ -415,3 +415,20 @@ def test_compare_runs_the_scenes_variants_by_default_and_a_variant_runs_by_name(
         main(["run", mesh, "--controller", "fxlms-all", "--out", str(tmp_path / "r"), "--no-progress"])
     assert stopped.value.args[0].reference.all_lines
     assert main(["run", mesh, "--controller", "fxlms-most", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_progress_bars_only_on_a_terminal_unless_asked(tmp_path, capsys):
+    """stderr captured (not a terminal): a run writes no progress bar; --progress forces one; --quiet and
+    --progress together are a usage error (exit 2, one line)."""
+    base = ["run", BENCH, "--controller", "fxlms", "--no-figures", *_sets()]
+    assert main([*base, "--out", str(tmp_path / "a")]) == 0
+    quiet = capsys.readouterr()
+    assert "tick/s" not in quiet.err and "\r" not in quiet.err
+    assert "attenuation" in quiet.out or "1xGM" in quiet.out  # the summary lines stay
+    assert main([*base, "--out", str(tmp_path / "b"), "--progress"]) == 0
+    assert "tick/s" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main([*base, "--out", str(tmp_path / "c"), "--progress", "--quiet"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not allowed with argument" in err[0]
