@@ -431,9 +431,49 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP (a batch scheduler, a Dask nanny, a closed terminal) raised in the main thread as an
+    interrupt, so that every Ctrl-C path runs for it too: the runs stop, scratch records are removed, nothing
+    half-written is left; the exit code is 128 + the signal's number (143, 129)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _stop_signals() -> dict:
+    """Route SIGTERM and SIGHUP to :class:`Terminated` (main thread only); the previous handlers, to restore."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            old[sig] = signal.signal(sig, _raise_terminated)
+    return old
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = _stop_signals()
+    try:
+        return _dispatch(args)
+    finally:
+        import signal
+
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _dispatch(args) -> int:
     try:
         if getattr(args, "out", None) is not None:  # before any work: a run is never lost to a bad --out
             from .core.atomic import check_output_dir
@@ -446,6 +486,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:  # bad input or an unwritable output: one line, no traceback
         print(f"mslms: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Terminated as exc:
+        import signal
+
+        print(f"mslms: stopped by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print("mslms: interrupted", file=sys.stderr)
         return 130

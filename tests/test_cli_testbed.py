@@ -432,3 +432,39 @@ def test_progress_bars_only_on_a_terminal_unless_asked(tmp_path, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not allowed with argument" in err[0]
+
+
+@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_a_stop_signal_ends_a_run_as_ctrl_c_does(tmp_path, sig, code):
+    """A 600 s bench run streams its records to scratch files; SIGTERM (a scheduler, a Dask nanny) or SIGHUP
+    while it runs: exit 128 + the signal, one line on stderr, the scratch folder removed, nothing in --out."""
+    import signal
+    import time
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = dict(os.environ, TMPDIR=str(scratch))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mslms.cli", "run", BENCH, "--set", "sim.on_s=600", "--out", str(out), "--no-figures"],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        t0 = time.monotonic()
+        while not any(scratch.glob("mslms-records-*/*")):  # the run is under way and has written scratch
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() - t0 < 90, "the run never started streaming its records"
+            time.sleep(0.2)
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, err
+    assert err.strip().splitlines()[-1] == f"mslms: stopped by {sig}"
+    assert not list(scratch.iterdir()), list(scratch.rglob("*"))
+    assert not (out / "summary.json").exists() and not (out / "result.npz").exists()
