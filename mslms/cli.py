@@ -476,9 +476,11 @@ def main(argv: list[str] | None = None) -> int:
 def _dispatch(args) -> int:
     try:
         if getattr(args, "out", None) is not None:  # before any work: a run is never lost to a bad --out
-            from .core.atomic import check_output_dir
+            from .core.atomic import OutputLock, check_output_dir
 
             check_output_dir(args.out)
+            with OutputLock(args.out):  # one live command per output folder: no mixed results
+                return args.func(args)
         return args.func(args)
     except BrokenPipeError:  # the reader of stdout went away (`mslms list | head`): not an error of ours
         sys.stdout = open(os.devnull, "w")  # keep the interpreter's final flush quiet

@@ -468,3 +468,26 @@ def test_a_stop_signal_ends_a_run_as_ctrl_c_does(tmp_path, sig, code):
     assert err.strip().splitlines()[-1] == f"mslms: stopped by {sig}"
     assert not list(scratch.iterdir()), list(scratch.rglob("*"))
     assert not (out / "summary.json").exists() and not (out / "result.npz").exists()
+
+
+def test_an_output_folder_in_use_by_a_live_process_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys):
+    """The lock of --out held by a live process (a child that sleeps): exit 2, one line naming the folder and
+    the process, nothing written; held by a process that is gone: taken over, the run goes on, and its lock
+    is removed at the end."""
+    from mslms.core.atomic import OutputLock
+
+    out = tmp_path / "o"
+    argv = ["run", BENCH, "--controller", "off", "--no-figures", "--out", str(out), *_sets()]
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        lock = OutputLock(out)
+        lock.file.write_text(f"{sleeper.pid}\n{out}\n")
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"in use by another mslms process (pid {sleeper.pid}" in err[0], err
+        assert not out.exists()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert main(argv) == 0  # the sleeper is gone: its lock is stale
+    assert (out / "summary.json").exists() and not lock.file.exists()

@@ -110,3 +110,63 @@ def check_output_scene(path: str | os.PathLike, scene: str, overwrite: bool = Fa
     raise ValueError(
         f"{option} {path}: holds {what} ({file}), not of {scene!r}; name another folder or add --overwrite"
     )
+
+
+class OutputLock:
+    """An output folder taken by one live process: a lock file named after the folder's absolute path in the
+    temp folder (``TMPDIR``), holding the process id, so that nothing is created beside the results before a
+    command has checked its input.  A lock whose process is gone (killed) is taken over.
+
+    Use as a context manager; :class:`ValueError` (one line naming the folder and the process) when another
+    live process holds it.
+    """
+
+    def __init__(self, path: str | os.PathLike, option: str = "--out"):
+        import hashlib
+
+        self.folder = Path(path).absolute()
+        digest = hashlib.sha1(str(self.folder).encode()).hexdigest()[:16]
+        self.file = Path(tempfile.gettempdir()) / f"mslms-out-{digest}.lock"
+        self.option = option
+        self._held = False
+
+    def __enter__(self) -> OutputLock:
+        for _ in range(2):
+            try:
+                fd = os.open(self.file, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                pid = _lock_pid(self.file)
+                if pid is not None and pid != os.getpid() and _alive(pid):
+                    raise ValueError(
+                        f"{self.option} {self.folder}: in use by another mslms process (pid {pid}, lock "
+                        f"{self.file}); wait for it or name another folder"
+                    ) from None
+                self.file.unlink(missing_ok=True)  # its process is gone: a stale lock
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n{self.folder}\n")
+            self._held = True
+            return self
+        raise ValueError(f"{self.option} {self.folder}: could not take its lock {self.file}")
+
+    def __exit__(self, *exc) -> None:
+        if self._held:
+            self.file.unlink(missing_ok=True)
+            self._held = False
+
+
+def _lock_pid(path: Path) -> int | None:
+    try:
+        return int(path.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
