@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import tomllib
 from pathlib import Path
@@ -447,7 +448,6 @@ def _raise_terminated(signum, frame):
 
 def _stop_signals() -> dict:
     """Route SIGTERM and SIGHUP to :class:`Terminated` (main thread only); the previous handlers, to restore."""
-    import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
@@ -467,8 +467,6 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _dispatch(args)
     finally:
-        import signal
-
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
@@ -489,8 +487,6 @@ def _dispatch(args) -> int:
         print(f"mslms: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Terminated as exc:
-        import signal
-
         print(f"mslms: stopped by {signal.Signals(exc.signum).name}", file=sys.stderr)
         return 128 + exc.signum
     except KeyboardInterrupt:

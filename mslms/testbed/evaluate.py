@@ -83,22 +83,9 @@ def summarize(r: SimResult) -> dict:
         a_on = tone_amplitudes(r.error[on], o * f_on, r.control_hz, fundamental_hz=f_on)
         att_off_on = ratio_db(a_off, a_on, 1e-12)
         o_att, o_floor = order_domain(r, o, off, on)
-        names = r.error_names
         for i, (label, order) in enumerate(orders):
             tones.append(
-                {
-                    "label": label,
-                    "order": round(order, 6),
-                    "freq_hz": round(order * f_on, 4),
-                    "attenuation_db": {s: finite_or_none(att_off_on[i, j]) for j, s in enumerate(names)},
-                    "order_domain": {
-                        "attenuation_db": {s: finite_or_none(o_att[i, j]) for j, s in enumerate(names)},
-                        "floor_db": {s: finite_or_none(o_floor[i, j]) for j, s in enumerate(names)},
-                        "near_floor": {
-                            s: bool(o_att[i, j] >= o_floor[i, j] - NEAR_FLOOR_DB) for j, s in enumerate(names)
-                        },
-                    },
-                }
+                _tone(label, round(order, 6), order * f_on, att_off_on[i], o_att[i], o_floor[i], r.error_names)
             )
     tones += _accessory_tones(r, off, on)
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
@@ -149,32 +136,36 @@ def _accessory_tones(r: SimResult, off: slice, on: slice) -> list[dict]:
     order 1) with its floor, as the shaft orders have."""
     x = r.scene.excitation
     out = []
-    names = r.error_names
-    t = np.arange(r.error.shape[0]) / r.control_hz
+    n = r.error.shape[0]
     for j, f in enumerate(x.accessory_hz):
         if not f < 0.5 * r.control_hz:
             continue
         a_off = tone_amplitudes(r.error[off], np.array([f]), r.control_hz, fundamental_hz=f)
         a_on = tone_amplitudes(r.error[on], np.array([f]), r.control_hz, fundamental_hz=f)
         att = ratio_db(a_off, a_on, 1e-12)[0]
-        phase = 2.0 * np.pi * f * t
-        o_off = order_amplitudes(r.error[off], phase[off], np.ones(1), r.control_hz, with_floor=False)
-        o_on, floor_on = order_amplitudes(r.error[on], phase[on], np.ones(1), r.control_hz)
+        # the line's own angle, over each window only (a long record would make a long phase array)
+        ph_off, ph_on = (2.0 * np.pi * f * (np.arange(*w.indices(n)) / r.control_hz) for w in (off, on))
+        o_off = order_amplitudes(r.error[off], ph_off, np.ones(1), r.control_hz, with_floor=False)
+        o_on, floor_on = order_amplitudes(r.error[on], ph_on, np.ones(1), r.control_hz)
         o_att, o_floor = ratio_db(o_off, o_on, 1e-12)[0], ratio_db(o_off, floor_on, 1e-12)[0]
-        out.append(
-            {
-                "label": f"acc{j + 1}",
-                "order": None,
-                "freq_hz": round(float(f), 4),
-                "attenuation_db": {s: finite_or_none(att[i]) for i, s in enumerate(names)},
-                "order_domain": {
-                    "attenuation_db": {s: finite_or_none(o_att[i]) for i, s in enumerate(names)},
-                    "floor_db": {s: finite_or_none(o_floor[i]) for i, s in enumerate(names)},
-                    "near_floor": {s: bool(o_att[i] >= o_floor[i] - NEAR_FLOOR_DB) for i, s in enumerate(names)},
-                },
-            }
-        )
+        out.append(_tone(f"acc{j + 1}", None, f, att, o_att, o_floor, r.error_names))
     return out
+
+
+def _tone(label, order, freq_hz, att, o_att, o_floor, names) -> dict:
+    """One tone of ``summary.json``: its single-bin attenuation, order-domain attenuation and floor per sensor
+    (each (L,), dB) and whether it is near that floor."""
+    return {
+        "label": label,
+        "order": order,
+        "freq_hz": round(float(freq_hz), 4),
+        "attenuation_db": {s: finite_or_none(att[j]) for j, s in enumerate(names)},
+        "order_domain": {
+            "attenuation_db": {s: finite_or_none(o_att[j]) for j, s in enumerate(names)},
+            "floor_db": {s: finite_or_none(o_floor[j]) for j, s in enumerate(names)},
+            "near_floor": {s: bool(o_att[j] >= o_floor[j] - NEAR_FLOOR_DB) for j, s in enumerate(names)},
+        },
+    }
 
 
 def _faults(r: SimResult) -> dict | None:

@@ -439,13 +439,10 @@ class Scene:
         v = next((v for v in self.variants if v.name == name), None)
         if v is None:
             raise SceneError(f"{self.path or '<scene>'}: no variant {name!r}; the scene's: {self.variant_names}")
-        where = self.path or "<scene>"
-        own = [(k, val) for k, val in v.overrides if is_controller_parameter(k)]
-        rest = [(k, val) for k, val in v.overrides if not is_controller_parameter(k)]
         data = {k: val for k, val in self.to_dict().items() if k != "variants"}  # the variant's own parse
-        base = scene_from_mapping(data, where, rest)
-        own_params = {k.partition(".")[2]: val for k, val in own}
-        return replace(base.with_controller(v.controller, **(own_params | params)), variants=self.variants)
+        overrides = [*v.overrides, *((f"controller.{k}", val) for k, val in params.items())]
+        scene = scene_from_mapping(data, self.path or "<scene>", overrides, v.controller)  # the one router
+        return replace(scene, variants=self.variants)
 
     @property
     def variant_names(self) -> str:
