@@ -16,7 +16,8 @@ import argparse
 import numpy as np
 
 from mslms.metrics.orders import order_amplitudes
-from mslms.testbed.evaluate import line_orders, shaft_angle
+from mslms.testbed.evaluate import line_orders
+from mslms.testbed.order_track import shaft_angle
 from mslms.testbed.scene import load_scene
 from mslms.testbed.testbed import Testbed
 

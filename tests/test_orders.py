@@ -110,14 +110,15 @@ def test_bad_input_is_named(kw, match):
 
 
 def test_a_run_summary_carries_the_order_domain_figures_and_their_floors():
-    """Wired end to end: every tone of summary.json has its order-domain attenuation and floor per sensor; at
-    constant speed, where a line stands well above its floor, they are near the single-bin DFT's figures (not
-    equal: this short window is not an exact number of samples, so the DFT leaks up to pi / (2 N) of the
-    other lines into a weak one, which the joint fit does not)."""
+    """Wired end to end: every tone of summary.json has its order-domain attenuation and floor per sensor, and
+    the single-bin DFT's figure beside them; at constant speed, where a line stands well above its floor, the
+    two are near each other (not equal: this short window is not an exact number of samples, so the DFT leaks
+    up to pi / (2 N) of the other lines into a weak one, which the joint fit does not).  The order-domain
+    figure is recomputed here from the record by the metric itself (the oracle of the wiring)."""
     import contextlib
     import io
 
-    from mslms.testbed.evaluate import summarize
+    from mslms.testbed.evaluate import steady_windows, summarize
     from mslms.testbed.scene import load_scene
     from mslms.testbed.testbed import Testbed
 
@@ -125,13 +126,21 @@ def test_a_run_summary_carries_the_order_domain_figures_and_their_floors():
     with contextlib.redirect_stderr(io.StringIO()):
         r = Testbed(load_scene("bench_strut", short)).run(progress=False)
     summary = summarize(r)
+    off, on = steady_windows(r)
+    # the simulation's shaft angle integrated from its speed, not read from the references as summarize does
+    f = np.asarray(r.shaft_hz, float)
+    theta = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
+    shaft = [t for t in summary["tones"] if t["order"] is not None]
+    orders = np.array([t["order"] for t in shaft])
+    a_off = order_amplitudes(r.error[off], theta[off], orders, r.control_hz, with_floor=False)
+    a_on = order_amplitudes(r.error[on], theta[on], orders, r.control_hz, with_floor=False)
     compared = 0
-    for tone in summary["tones"]:
-        od = tone["order_domain"]
-        assert set(od) == {"attenuation_db", "floor_db", "near_floor"}
-        for s in r.error_names:
-            att, floor, dft = od["attenuation_db"][s], od["floor_db"][s], tone["attenuation_db"][s]
-            assert od["near_floor"][s] == (att >= floor - 3.0)
+    for i, tone in enumerate(shaft):
+        assert {"attenuation_db", "floor_db", "near_floor", "single_bin_db"} <= set(tone)
+        for j, s in enumerate(r.error_names):
+            att, floor, dft = tone["attenuation_db"][s], tone["floor_db"][s], tone["single_bin_db"][s]
+            assert tone["near_floor"][s] == (att >= floor - 3.0)
+            assert att == pytest.approx(20 * np.log10(a_off[i, j] / a_on[i, j]), abs=1e-3)
             if floor - att > 20.0:
                 assert abs(att - dft) < 0.5, (tone["label"], s, att, dft)
                 compared += 1
@@ -147,7 +156,8 @@ def test_the_compare_table_marks_a_line_whose_worst_sensor_is_at_its_floor():
             "label": "1xGM",
             "freq_hz": 930.0,
             "attenuation_db": att,
-            "order_domain": {"attenuation_db": att, "floor_db": att, "near_floor": near},
+            "floor_db": att,
+            "near_floor": near,
         }
         return {
             "scene": "s",
@@ -168,3 +178,26 @@ def test_the_compare_table_marks_a_line_whose_worst_sensor_is_at_its_floor():
     assert table.splitlines()[-1].startswith("* the worst sensor's line is within 3 dB of its measurement floor")
     plain = compare_table({"x": summary({"a": 40.0, "b": 20.0}, {"a": True, "b": False})})
     assert "*" not in plain
+
+
+def test_the_views_window_measures_shaft_orders_and_a_fixed_line_in_their_own_angles():
+    """The 3D view's attenuation plot (live and replay) measures each line over one window as the summary
+    does: the shaft orders in the shaft angle under the 0.2 % drift, a line at a fixed frequency (no shaft
+    order, as an accessory line) in its own phase; each within 0.1 dB of its true amplitude."""
+    from mslms.testbed.order_track import window_line_amplitudes
+
+    n = 6000
+    theta = _drift(n)
+    fixed_hz, fixed_amp = 1234.5, 0.05
+    t = np.arange(n) / FS
+    x = _signal(theta) + fixed_amp * np.sin(2 * np.pi * fixed_hz * t + 0.7)
+    x2 = np.column_stack([x, 0.5 * x])
+    orders = [*ORDERS.tolist(), None]
+    freqs = [*(ORDERS * 31.0).tolist(), fixed_hz]
+    a = window_line_amplitudes(x2, theta, orders, freqs, FS)
+    truth = np.append(AMPS, fixed_amp)
+    assert a.shape == (ORDERS.size + 1, 2)
+    assert np.max(np.abs(_db(a[:, 0], truth))) < 0.1
+    assert np.allclose(a[:, 1], 0.5 * a[:, 0], rtol=1e-9)
+    with pytest.raises(ValueError, match="less than one shaft revolution"):
+        window_line_amplitudes(x2[:100], theta[:100], orders, freqs, FS)

@@ -297,9 +297,8 @@ def test_local_sweep_writes_rows_that_equal_plain_runs_and_resumes(tmp_path, cap
         _same_run(summary, plain)
         att = {t["label"]: t["attenuation_db"]["foot_force:z"] for t in summary["tones"]}
         assert float(r["1xGM worst_db"]) == att["1xGM"] and r["status"] == "ok" and r["diverged"] == "False"
-        od = next(t["order_domain"] for t in summary["tones"] if t["label"] == "1xGM")
-        assert float(r["1xGM order_worst_db"]) == od["attenuation_db"]["foot_force:z"]
-        assert r["1xGM at_floor"] == str(od["near_floor"]["foot_force:z"])
+        gm = next(t for t in summary["tones"] if t["label"] == "1xGM")
+        assert r["1xGM at_floor"] == str(gm["near_floor"]["foot_force:z"])
     assert reused == ["identified", "reused"]  # one worker: the nominal path identified once
     assert _no_temp_files(out)
     # resume: the same command runs nothing and rewrites no point

@@ -547,8 +547,7 @@ def test_an_accessory_line_no_reference_carries_is_measured_and_only_the_modelli
         tone = next(t for t in s["tones"] if t["label"] == "acc1")
         assert tone["order"] is None and tone["freq_hz"] == 180.0
         att = tone["attenuation_db"]["foot_force:z"]
-        od = tone["order_domain"]["attenuation_db"]["foot_force:z"]
-        if tone["order_domain"]["floor_db"]["foot_force:z"] - od > 20.0:
-            assert od == pytest.approx(att, abs=0.5)
+        if tone["floor_db"]["foot_force:z"] - att > 20.0:
+            assert tone["single_bin_db"]["foot_force:z"] == pytest.approx(att, abs=0.5)
         got[name] = att
     assert abs(got["fxlms"]) < 3.0 and got["mpsm-lms"] > 20.0, got

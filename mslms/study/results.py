@@ -6,13 +6,12 @@ wall time, the worker and the digest of its resolved scene) and, when it ran to 
 ``summary.json``: the very file ``mslms run`` writes.  ``summary.json`` is written last and is the mark of a
 finished point; a rerun of the same command skips a point whose ``summary.json`` exists for the same scene.
 
-Attenuation columns (dB, positive = reduced): per line ``LABEL worst_db`` (the worst error sensor) and
-``LABEL mean_db`` (the mean over the sensors); ``ref_worst_db`` is the worst of the worst-sensor values over
-the lines the tachometer references (the lines the feedforward cancels), ``ref_mean_db`` the mean of the
-means over them; ``broadband_worst_db`` / ``broadband_mean_db`` likewise for the broadband attenuation.
-The same per line in the shaft-angle domain (``order_domain`` of ``summary.json``): ``LABEL order_worst_db``,
-``LABEL order_mean_db``, and ``LABEL at_floor``, whether the worst sensor's line is within 3 dB of its
-measurement floor there (the record shows no more).
+Attenuation columns (dB, positive = reduced; a line's figure in the shaft-angle domain, as in
+``summary.json``): per line ``LABEL worst_db`` (the worst error sensor), ``LABEL mean_db`` (the mean over
+the sensors) and ``LABEL at_floor``, whether the worst sensor's line is within 3 dB of its measurement floor
+(the record shows no more); ``ref_worst_db`` is the worst of the worst-sensor values over the lines the
+tachometer references (the lines the feedforward cancels), ``ref_mean_db`` the mean of the means over them;
+``broadband_worst_db`` / ``broadband_mean_db`` likewise for the broadband attenuation.
 """
 
 from __future__ import annotations
@@ -96,12 +95,8 @@ def point_row(point: Point, controller: str, keys: list[str], rec: dict) -> dict
     for t in s["tones"]:
         worst, mean = _worst_mean(t["attenuation_db"])
         tones[f"{t['label']} worst_db"], tones[f"{t['label']} mean_db"] = worst, mean
-        od = t.get("order_domain")
-        if od:
-            o_worst, o_mean = _worst_mean(od["attenuation_db"])
-            tones[f"{t['label']} order_worst_db"], tones[f"{t['label']} order_mean_db"] = o_worst, o_mean
-            at = {k: v for k, v in od["attenuation_db"].items() if v is not None}
-            tones[f"{t['label']} at_floor"] = bool(od["near_floor"][min(at, key=at.get)]) if at else None
+        at = {k: v for k, v in t["attenuation_db"].items() if v is not None}
+        tones[f"{t['label']} at_floor"] = bool(t["near_floor"][min(at, key=at.get)]) if at else None
         if t["label"] in referenced and worst is not None:
             ref_worst.append(worst)
             ref_mean.append(mean)

@@ -3,8 +3,9 @@
 Attenuation after a change is taken against the passive level of the plant *as changed* (a control-off run
 of the changed plant, :meth:`Testbed._passive_after <mslms.testbed.testbed.Testbed>`), not against the
 run's own baseline: a heavier deck also changes what the struts pass without control, and that is not the
-controller's doing.  Levels over time are order-tracked tone amplitudes in windows of ``WINDOW_REVS`` shaft
-revolutions, every ``HOP_REVS`` revolutions.
+controller's doing.  Levels over time are the lines' amplitudes in the shaft-angle domain
+(:mod:`mslms.metrics.orders`, the run's shaft angle from :func:`~mslms.testbed.order_track.shaft_angle`) in
+windows of ``WINDOW_REVS`` shaft revolutions, every ``HOP_REVS`` revolutions.
 """
 
 from __future__ import annotations
@@ -14,8 +15,9 @@ import math
 import numpy as np
 
 from ..core.arrays import tail_rows
-from ..metrics import tone_amplitudes
+from ..metrics.orders import order_amplitudes
 from ..metrics.tones import ratio_db
+from .order_track import shaft_angle
 from .results import SimResult
 
 RECOVERED_DB = 30.0  # a referenced tone is back when every foot has this much attenuation
@@ -46,16 +48,15 @@ def referenced_lines(r: SimResult) -> list[tuple[str, float]]:
     return [(lab, float(o)) for lab, o in zip(labels, orders, strict=True) if lab and o * f0 < 0.5 * r.control_hz]
 
 
-def _amplitudes(r: SimResult, a: int, b: int, orders: np.ndarray) -> np.ndarray:
-    """Tone amplitudes (n_lines, L) of the error in samples a .. b, order-tracked at their mean speed."""
-    f0 = float(np.mean(r.shaft_hz[a:b]))
-    return tone_amplitudes(np.asarray(r.error[a:b]), orders * f0, r.control_hz, fundamental_hz=f0)
+def _amplitudes(r: SimResult, theta: np.ndarray, a: int, b: int, orders: np.ndarray) -> np.ndarray:
+    """Amplitudes (n_lines, L) of the error's shaft ``orders`` over whole revolutions of samples a .. b."""
+    return order_amplitudes(np.asarray(r.error[a:b]), theta[a:b], orders, r.control_hz, with_floor=False)
 
 
-def _passive(r: SimResult, orders: np.ndarray, labels: list[str], k: int) -> np.ndarray:
+def _passive(r: SimResult, theta: np.ndarray, orders: np.ndarray, labels: list[str], k: int) -> np.ndarray:
     """The control-off amplitudes (n_lines, L) of the plant as it was at sample ``k``."""
     off = slice(r.n_off - r.n_off // 2, r.n_off)
-    base = _amplitudes(r, off.start, off.stop, orders)
+    base = _amplitudes(r, theta, off.start, off.stop, orders)
     last = None
     for c in r.scene.changes:
         if round(c.at_s * r.control_hz) <= k and r.passive_after and c.name in r.passive_after:
@@ -77,7 +78,11 @@ def tone_track(r: SimResult) -> dict | None:
     rev = r.control_hz / r.scene.excitation.shaft_hz
     w, hop = max(2, round(WINDOW_REVS * rev)), max(1, round(HOP_REVS * rev))
     ends = list(range(r.n_off + w, r.n_samples + 1, hop))
-    att = [ratio_db(_passive(r, orders, labels, b - 1), _amplitudes(r, b - w, b, orders), 1e-12) for b in ends]
+    theta = shaft_angle(r)
+    att = [
+        ratio_db(_passive(r, theta, orders, labels, b - 1), _amplitudes(r, theta, b - w, b, orders), 1e-12)
+        for b in ends
+    ]
     return {"time_s": [b / r.control_hz for b in ends], "labels": labels, "attenuation_db": np.array(att)}
 
 

@@ -1,9 +1,11 @@
 """Metrics of a run: per-tone and broadband attenuation, convergence, effort (``summary.json``).
 
 Windows: the control-off baseline is the second half of the off window; the controlled level is the same
-number of samples at the end of the on window (steady state).  Lines are evaluated at the mean shaft speed
-of each window (order tracking: a line is a shaft order), and with the shaft rate as the common
-fundamental, so a mesh tone and its sidebands one shaft order apart do not leak into each other.
+number of samples at the end of the on window (steady state).  A line's attenuation is measured in the
+shaft-angle domain (:mod:`mslms.testbed.order_track`): every line fitted at once over whole revolutions of
+the shaft angle, with the floor the window can show.  The single-bin DFT at each window's mean shaft speed
+(the shaft rate as the common fundamental) is kept beside it as ``single_bin_db``: equal at constant
+speed, smeared under drift and run-up.
 """
 
 from __future__ import annotations
@@ -14,10 +16,9 @@ import numpy as np
 
 from ..core.arrays import max_value, tail_rows
 from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
-from ..metrics.orders import angle_from_pair, order_amplitudes
 from ..metrics.tones import ratio_db
-from ..signals.gearmesh import Tachometer
 from .change_metrics import change_report, online_report, tone_track
+from .order_track import fixed_line_domain, order_domain, shaft_angle
 from .results import SimResult
 
 
@@ -44,29 +45,6 @@ def line_orders(r: SimResult) -> list[tuple[str, float]]:
     return lines_under_nyquist(r.lines, r.scene.excitation.shaft_hz, max_value(r.shaft_hz), r.control_hz)
 
 
-def shaft_angle(r: SimResult) -> np.ndarray:
-    """The simulation's shaft angle at each control sample (n,), rad: from the lowest-order sine/cosine pair
-    of the tachometer references (exact: they are computed from it) when the record's reference columns are
-    the scene's tachometer's, else the recorded speed integrated."""
-    tach = Tachometer(r.scene.reference_orders, quadrature=r.scene.reference.quadrature)
-    pairs = tach.pairs() if tuple(r.reference_labels) == tach.labels else []
-    for order, i_sin, i_cos in sorted(pairs):
-        if order * 2 * np.pi * max_value(r.shaft_hz) / r.control_hz < np.pi:  # unwrapped without ambiguity
-            return angle_from_pair(r.reference[:, i_sin], r.reference[:, i_cos], order)
-    f = np.asarray(r.shaft_hz, float)
-    return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
-
-
-def order_domain(r: SimResult, orders: np.ndarray, off: slice, on: slice) -> tuple[np.ndarray, np.ndarray]:
-    """Order-domain attenuation (K, L), dB, of the lines at shaft ``orders`` between the two windows, and the
-    most each can show (K, L), dB: the control-off amplitude over the controlled window's floor
-    (:mod:`mslms.metrics.orders`)."""
-    theta = shaft_angle(r)
-    a_off = order_amplitudes(r.error[off], theta[off], orders, r.control_hz, with_floor=False)
-    a_on, floor_on = order_amplitudes(r.error[on], theta[on], orders, r.control_hz)
-    return ratio_db(a_off, a_on, 1e-12), ratio_db(a_off, floor_on, 1e-12)
-
-
 #: a line whose attenuation is within this of the most its window can show is at the measurement floor
 NEAR_FLOOR_DB = 3.0
 
@@ -81,12 +59,10 @@ def summarize(r: SimResult) -> dict:
         o = np.array([x[1] for x in orders])
         a_off = tone_amplitudes(r.error[off], o * f_off, r.control_hz, fundamental_hz=f_off)
         a_on = tone_amplitudes(r.error[on], o * f_on, r.control_hz, fundamental_hz=f_on)
-        att_off_on = ratio_db(a_off, a_on, 1e-12)
-        o_att, o_floor = order_domain(r, o, off, on)
+        single = ratio_db(a_off, a_on, 1e-12)
+        o_att, o_floor = order_domain(r, o, off, on, shaft_angle(r))
         for i, (label, order) in enumerate(orders):
-            tones.append(
-                _tone(label, round(order, 6), order * f_on, att_off_on[i], o_att[i], o_floor[i], r.error_names)
-            )
+            tones.append(_tone(label, round(order, 6), order * f_on, o_att[i], o_floor[i], single[i], r.error_names))
     tones += _accessory_tones(r, off, on)
     bb = broadband_attenuation_db(r.error[off], r.error[on], r.control_hz)
     t_conv = None
@@ -131,40 +107,30 @@ def summarize(r: SimResult) -> dict:
 
 def _accessory_tones(r: SimResult, off: slice, on: slice) -> list[dict]:
     """The tones of the accessory lines under the control Nyquist frequency (fixed frequencies, no shaft
-    order: ``order`` is None): the single-bin DFT over whole periods of the line, and in its own angle domain
-    (the line's phase 2π f t in place of the shaft angle, :func:`~mslms.metrics.orders.order_amplitudes` at
-    order 1) with its floor, as the shaft orders have."""
-    x = r.scene.excitation
+    order: ``order`` is None): measured in the line's own angle with its floor
+    (:func:`~mslms.testbed.order_track.fixed_line_domain`), and by the single-bin DFT over whole periods."""
     out = []
-    n = r.error.shape[0]
-    for j, f in enumerate(x.accessory_hz):
+    for j, f in enumerate(r.scene.excitation.accessory_hz):
         if not f < 0.5 * r.control_hz:
             continue
         a_off = tone_amplitudes(r.error[off], np.array([f]), r.control_hz, fundamental_hz=f)
         a_on = tone_amplitudes(r.error[on], np.array([f]), r.control_hz, fundamental_hz=f)
-        att = ratio_db(a_off, a_on, 1e-12)[0]
-        # the line's own angle, over each window only (a long record would make a long phase array)
-        ph_off, ph_on = (2.0 * np.pi * f * (np.arange(*w.indices(n)) / r.control_hz) for w in (off, on))
-        o_off = order_amplitudes(r.error[off], ph_off, np.ones(1), r.control_hz, with_floor=False)
-        o_on, floor_on = order_amplitudes(r.error[on], ph_on, np.ones(1), r.control_hz)
-        o_att, o_floor = ratio_db(o_off, o_on, 1e-12)[0], ratio_db(o_off, floor_on, 1e-12)[0]
-        out.append(_tone(f"acc{j + 1}", None, f, att, o_att, o_floor, r.error_names))
+        o_att, o_floor = fixed_line_domain(r, f, off, on)
+        out.append(_tone(f"acc{j + 1}", None, f, o_att, o_floor, ratio_db(a_off, a_on, 1e-12)[0], r.error_names))
     return out
 
 
-def _tone(label, order, freq_hz, att, o_att, o_floor, names) -> dict:
-    """One tone of ``summary.json``: its single-bin attenuation, order-domain attenuation and floor per sensor
-    (each (L,), dB) and whether it is near that floor."""
+def _tone(label, order, freq_hz, att, floor, single, names) -> dict:
+    """One tone of ``summary.json``: per sensor (each (L,), dB) its attenuation in the shaft-angle domain,
+    the floor of that figure, whether it is near the floor, and the single-bin DFT's attenuation."""
     return {
         "label": label,
         "order": order,
         "freq_hz": round(float(freq_hz), 4),
         "attenuation_db": {s: finite_or_none(att[j]) for j, s in enumerate(names)},
-        "order_domain": {
-            "attenuation_db": {s: finite_or_none(o_att[j]) for j, s in enumerate(names)},
-            "floor_db": {s: finite_or_none(o_floor[j]) for j, s in enumerate(names)},
-            "near_floor": {s: bool(o_att[j] >= o_floor[j] - NEAR_FLOOR_DB) for j, s in enumerate(names)},
-        },
+        "floor_db": {s: finite_or_none(floor[j]) for j, s in enumerate(names)},
+        "near_floor": {s: bool(att[j] >= floor[j] - NEAR_FLOOR_DB) for j, s in enumerate(names)},
+        "single_bin_db": {s: finite_or_none(single[j]) for j, s in enumerate(names)},
     }
 
 
@@ -226,7 +192,7 @@ def tone_table(summary: dict) -> str:
     ]
     marked = False
     for t in summary["tones"]:
-        near = (t.get("order_domain") or {}).get("near_floor", {})
+        near = t.get("near_floor") or {}
         cells = "".join(f"{_fmt(t['attenuation_db'][s]):>12}{'*' if near.get(s) else ' '}" for s in sensors)
         marked |= any(near.get(s) for s in sensors)
         lines.append(f"{t['label']:<12}{t['freq_hz']:>9.1f}{cells}")
@@ -327,7 +293,7 @@ def compare_table(summaries: dict[str, dict]) -> str:
 
 def _worst_near_floor(tone: dict) -> bool:
     """Whether the sensor with the lowest attenuation of ``tone`` is within NEAR_FLOOR_DB of its floor."""
-    near = (tone.get("order_domain") or {}).get("near_floor") or {}
+    near = tone.get("near_floor") or {}
     vals = {s: v for s, v in tone["attenuation_db"].items() if v is not None}
     return bool(vals) and bool(near.get(min(vals, key=vals.get)))
 

@@ -449,8 +449,9 @@ class Testbed:
     def _passive_after(self, changes: list, n_off: int) -> dict:
         """Per change (its name), the control-off amplitudes (n_lines, L) of the excitation's lines on the plant
         as changed then, measured as the run's own baseline is (the second half of a control-off window of
-        ``n_off`` ticks, order-tracked): the passive level an attenuation after the change is taken against."""
-        from ..metrics import tone_amplitudes
+        ``n_off`` ticks, in the shaft-angle domain): the passive level an attenuation after the change is taken
+        against."""
+        from ..metrics.orders import order_amplitudes
         from .evaluate import lines_under_nyquist
 
         out = {}
@@ -463,10 +464,10 @@ class Testbed:
             seg = loop.run(n_off, excitation=self.excitation_input(plant, block.force_n))
             err = seg.error[n_off - n_off // 2 :]
             shaft = at_ticks(block.shaft_hz, div)[n_off - n_off // 2 :]
-            f0 = float(np.mean(shaft))
+            theta = at_ticks(block.shaft_angle_rad, div)[n_off - n_off // 2 :]
             lines = [(ln.label, ln.freq_hz) for ln in gen.lines()]
-            orders = lines_under_nyquist(lines, self.scene.excitation.shaft_hz, f0, loop.control_hz)
-            amps = tone_amplitudes(err, np.array([o for _, o in orders]) * f0, loop.control_hz, fundamental_hz=f0)
+            orders = lines_under_nyquist(lines, self.scene.excitation.shaft_hz, float(np.max(shaft)), loop.control_hz)
+            amps = order_amplitudes(err, theta, np.array([o for _, o in orders]), loop.control_hz, with_floor=False)
             for kk, c in changes:
                 if kk == k:
                     out[c.name] = {label: amps[i].tolist() for i, (label, _) in enumerate(orders)}

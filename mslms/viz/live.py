@@ -40,7 +40,9 @@ import mujoco
 import numpy as np
 
 from ..metrics import tone_amplitudes
+from ..testbed.order_track import window_line_amplitudes
 from ..testbed.scene import Scene, SceneError
+from ..testbed.testbed import at_ticks
 
 SPECTRUM_N = 2048  # control samples per spectrum / tone estimate (0.2 s at 10 kHz)
 RMS_WINDOW_S = 0.05  # sliding RMS window of strut loads and foot accelerations
@@ -205,6 +207,7 @@ class LiveSim:
         nbuf = max(SPECTRUM_N, round(RMS_WINDOW_S * self.control_hz))
         self._err = _Ring(nbuf, L)
         self._err_off = _Ring(nbuf, L)
+        self._theta = _Ring(nbuf, 1)  # the shaft angle at each tick, rad: the attenuation plot's order domain
         self._mon = _Ring(nbuf, P)
         self._mon_off = _Ring(nbuf, P)
         self._drv = _Ring(nbuf, M)
@@ -432,7 +435,7 @@ class LiveSim:
         self.session.reset()
         if self.ctrl is not None:
             self.ctrl.reset()
-        for r in (self._err, self._err_off, self._mon, self._mon_off, self._drv):
+        for r in (self._err, self._err_off, self._theta, self._mon, self._mon_off, self._drv):
             r.clear()
         self._switch()
         self.message = "reset" + (" (the plant changes made stay made)" if self.session.made else "")
@@ -451,6 +454,7 @@ class LiveSim:
         for block in self.session.advance(self.chunk_ticks):
             rec = block.record
             self._err.push(np.nan_to_num(rec.error))
+            self._theta.push(at_ticks(block.mesh.shaft_angle_rad, self.session.divider)[:, None])
             self._mon.push(np.nan_to_num(rec.monitor))
             self._drv.push(rec.drive)
             if block.followers:
@@ -512,7 +516,7 @@ class LiveSim:
                 x, xo = self._err.last(SPECTRUM_N), self._err_off.last(SPECTRUM_N)
                 f, now_db = spectrum_db(x, fs)
                 off_db = spectrum_db(xo, fs)[1] if self.shadow is not None else np.full_like(now_db, np.nan)
-                atten = self._attenuation(x, xo, lines, fs)
+                atten = self._attenuation(x, xo, self._theta.last(SPECTRUM_N)[:, 0], lines, fs)
             else:
                 f = np.fft.rfftfreq(SPECTRUM_N, 1.0 / fs)
                 now_db = off_db = np.full(f.shape, np.nan)
@@ -582,16 +586,19 @@ class LiveSim:
             )
         return "; ".join(parts)
 
-    def _attenuation(self, x, xo, lines, fs) -> np.ndarray:
+    def _attenuation(self, x, xo, theta, lines, fs) -> np.ndarray:
+        """Per line, the shadow's level over the controlled one (dB, power over the feet), both measured in
+        the shaft-angle domain over the same window (a fixed-frequency line in its own angle)."""
         if not lines or self.shadow is None:
             return np.full(len(lines), np.nan)
+        fixed = {ln.freq_hz for ln in self.gen.accessory_lines()}
+        orders = [None if f in fixed else f / self.gen.shaft_hz for _, f in lines]
         freqs = [f for _, f in lines]
         try:
-            a = tone_amplitudes(x, freqs, fs, fundamental_hz=self.gen.shaft_hz)
-            ao = tone_amplitudes(xo, freqs, fs, fundamental_hz=self.gen.shaft_hz)
-        except ValueError:
-            a = tone_amplitudes(x, freqs, fs)
-            ao = tone_amplitudes(xo, freqs, fs)
+            a = window_line_amplitudes(x, theta, orders, freqs, fs)
+            ao = window_line_amplitudes(xo, theta, orders, freqs, fs)
+        except ValueError:  # under one revolution in the window (a very slow shaft): the single-bin DFT
+            a, ao = tone_amplitudes(x, freqs, fs), tone_amplitudes(xo, freqs, fs)
         pa, po = np.sqrt(np.sum(a**2, axis=1)), np.sqrt(np.sum(ao**2, axis=1))
         return 20.0 * np.log10(np.maximum(po, 1e-30) / np.maximum(pa, 1e-30))
 

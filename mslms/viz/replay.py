@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..metrics import tone_amplitudes
+from ..testbed.order_track import shaft_angle, window_line_amplitudes
 from ..testbed.results import SimResult
 from .live import RMS_WINDOW_S, SPECTRUM_N, TRACE_S, Snapshot, load_cell_channels, spectrum_db, strut_tendons
 
@@ -53,7 +53,12 @@ class ReplaySource:
         self._cache: tuple[int, Snapshot] | None = None
         fs = self.control_hz
         lines = [(str(lab), float(f)) for lab, f in r.lines if 0 < float(f) < fs / 2]
-        self.lines = lines[:12]
+        f0 = self.scene.excitation.shaft_hz
+        acc = [(f"acc{j + 1}", float(f)) for j, f in enumerate(self.scene.excitation.accessory_hz) if f < fs / 2]
+        keep = sorted(lines[: max(0, 12 - len(acc))] + acc, key=lambda lf: lf[1])
+        self.lines = keep
+        self._orders = [None if lab.startswith("acc") else f / f0 for lab, f in keep]
+        self._theta = shaft_angle(r)  # the attenuation plot's order domain
         n_off = r.n_off
         self._off = r.error[max(0, n_off - SPECTRUM_N) : n_off]
         rd = max(1, r.record_divider)
@@ -67,7 +72,7 @@ class ReplaySource:
         eo = r.error[max(0, n_off - nrms) : max(1, n_off)]
         self._foot_off = np.sqrt(np.mean(eo**2, axis=0))
         self._spec_off = spectrum_db(self._off, fs)[1] if self._off.shape[0] >= 16 else None
-        self._amp_off = self._amps(self._off)
+        self._amp_off = self._amps(self._off, max(0, n_off))
 
     # ---- the source interface ------------------------------------------------------------------------
     def command(self, name: str, value=None) -> None:
@@ -122,12 +127,14 @@ class ReplaySource:
         return snap
 
     # ---- one instant ---------------------------------------------------------------------------------
-    def _amps(self, x: np.ndarray) -> np.ndarray | None:
+    def _amps(self, x: np.ndarray, stop: int) -> np.ndarray | None:
+        """Per line, the power over the feet of its amplitude in the window ``x`` ending at sample ``stop``,
+        in the shaft-angle domain; None before a window holds one revolution."""
         if not self.lines or x.shape[0] < 16:
             return None
         freqs = [f for _, f in self.lines]
         try:
-            a = tone_amplitudes(x, freqs, self.control_hz)
+            a = window_line_amplitudes(x, self._theta[stop - x.shape[0] : stop], self._orders, freqs, self.control_hz)
         except ValueError:
             return None
         return np.sqrt(np.sum(a**2, axis=1))
@@ -157,7 +164,7 @@ class ReplaySource:
             f = np.fft.rfftfreq(SPECTRUM_N, 1.0 / fs)
             now_db = spectrum_db(x, fs)[1] if x.shape[0] == SPECTRUM_N else np.full(f.shape, np.nan)
             off_db = np.full(f.shape, np.nan)
-        a = self._amps(x)
+        a = self._amps(x, k)
         atten = (
             20 * np.log10(np.maximum(self._amp_off, 1e-30) / np.maximum(a, 1e-30))
             if a is not None and self._amp_off is not None
