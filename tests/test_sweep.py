@@ -508,3 +508,37 @@ def _alive_in_group(pgid: int) -> list[int]:
         except (OSError, psutil.Error):
             pass
     return alive
+
+
+def test_a_lost_worker_costs_the_point_one_retry_on_another_worker(tmp_path):
+    """A point whose worker process dies under it (os._exit: what the OOM killer leaves) runs once more, on
+    another worker, and says so; a point that kills every worker it lands on is recorded failed after its
+    second try, naming both workers, and the sweep goes on."""
+    from mslms.study.executor import dask_client, execute
+
+    def dies(task: dict) -> dict:  # pickled by value: a local function
+        import os as _os
+        from pathlib import Path as _Path
+
+        mark = _Path(task["mark"])
+        if task["always"] or not mark.exists():
+            mark.write_text(str(_os.getpid()))
+            _os._exit(1)
+        return {"status": "ok", "error": None, "summary": None, "worker": str(_os.getpid()), "warnings": []}
+
+    got = {}
+    with dask_client(workers=2) as client:
+        for key, always in (("once", False), ("always", True)):
+            task = {"mark": str(tmp_path / key), "always": always}
+            execute(client, [(key, task)], lambda k, rec: got.__setitem__(k, rec), fn=dies)
+    once, always = got["once"], got["always"]
+    assert once["status"] == "ok" and len(once["lost_workers"]) == 1
+    assert once["worker"] != (tmp_path / "once").read_text()  # the retry ran in another process
+    assert "its worker was lost" in once["warnings"][-1]
+    assert always["status"] == "failed" and len(always["lost_workers"]) == 2
+    assert always["lost_workers"][0] != always["lost_workers"][1]  # the retry went to the other worker
+    assert "lost on each of 2 tries" in always["error"] and always["lost_workers"][1] in always["error"]
+    point = Point(overrides=())
+    store(tmp_path, point, once, "digest")
+    meta = json.loads((tmp_path / "points" / point.id / "point.json").read_text())
+    assert meta["lost_workers"] == once["lost_workers"] and meta["status"] == "ok"

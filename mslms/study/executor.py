@@ -201,8 +201,9 @@ def dask_client(
         if n < 1:
             raise ValueError(f"--workers {workers}: must be an integer >= 1")
         warm_up()  # compiled here once, so the workers load numba's cache instead of writing it side by side
-        # a point that kills its worker fails once (it is not retried on the next worker); the worker processes
-        # are started with SIGINT ignored, so Ctrl-C reaches this process only, which stops them in order
+        # a point that kills its worker fails at once here (execute() runs it again, on another worker, and
+        # records it); the worker processes are started with SIGINT ignored, so Ctrl-C reaches this process
+        # only, which stops them in order
         with dask.config.set({"distributed.scheduler.allowed-failures": 0}), _sigint_ignored():
             cluster = LocalCluster(
                 n_workers=n,
@@ -240,18 +241,64 @@ def n_workers(client: Client) -> int:
     return len(client.scheduler_info(n_workers=-1)["workers"])
 
 
-def execute(client: Client, tasks: list[tuple[str, dict]], on_result: Callable[[str, dict], None]) -> None:
-    """Run ``tasks`` ((key, task) pairs) on the cluster; ``on_result(key, record)`` for each as it completes
-    (a lost worker or a cancelled task gives a ``failed`` record).  Ctrl-C cancels what is left."""
-    futures = {client.submit(run_point, task, key=key, pure=False): key for key, task in tasks}
+#: how many times a point whose worker is lost under it is run again (on another worker when there is one)
+LOST_WORKER_RETRIES = 1
+
+
+def execute(
+    client: Client,
+    tasks: list[tuple[str, dict]],
+    on_result: Callable[[str, dict], None],
+    fn: Callable[[dict], dict] = run_point,
+    retries: int = LOST_WORKER_RETRIES,
+) -> None:
+    """Run ``tasks`` ((key, task) pairs) on the cluster; ``on_result(key, record)`` for each as it completes.
+
+    A point whose worker is lost while running it (killed by the OS, a crash: ``KilledWorker``) is submitted
+    again, ``retries`` times, on a worker other than the one lost when the cluster has one (the local cluster
+    lets a task fail once, ``allowed-failures = 0``; a scheduler of your own applies its own
+    ``allowed-failures`` first).  Its record then carries ``lost_workers`` (the addresses, in order) and a
+    warning line; a point that loses a worker on every try is recorded ``failed``, naming them.  ``fn`` runs
+    a task on a worker (:func:`run_point`; a test gives its own).  Ctrl-C cancels what is left."""
+    futures = {}
+    for key, task in tasks:
+        futures[client.submit(fn, task, key=key, pure=False)] = key
+    by_key = dict(tasks)
+    lost: dict[str, list[str]] = {}
+    done = as_completed(list(futures), loop=client.loop)
     try:
-        for fut in as_completed(futures, loop=client.loop):
+        for fut in done:
+            key = futures.pop(fut)
             try:
                 rec = fut.result()
-            except Exception as exc:  # the worker died (KilledWorker) or the task was lost
-                rec = {"status": "failed", "error": f"the worker running it failed: {one_line(exc)}", "summary": None}
-            fut.release()
-            on_result(futures[fut], rec)
+            except Exception as exc:  # the worker died (KilledWorker) or the task was lost with it
+                worker = getattr(getattr(exc, "last_worker", None), "address", None) or "an unknown worker"
+                lost.setdefault(key, []).append(worker)
+                fut.release()
+                if len(lost[key]) <= retries:
+                    others = [w for w in client.scheduler_info(n_workers=-1)["workers"] if w != worker]
+                    # preferred, not required: the others may all be gone by then
+                    where = {"workers": others, "allow_other_workers": True} if others else {}
+                    again = client.submit(fn, by_key[key], key=f"{key}-retry{len(lost[key])}", pure=False, **where)
+                    futures[again] = key
+                    done.add(again)
+                    continue
+                rec = {
+                    "status": "failed",
+                    "error": f"the worker running it was lost on each of {len(lost[key])} tries "
+                    f"({', '.join(lost[key])}): {one_line(exc)}",
+                    "summary": None,
+                }
+            else:
+                fut.release()
+            if key in lost:
+                rec["lost_workers"] = lost[key]
+                if rec["status"] != "failed":
+                    rec["warnings"] = [
+                        *rec.get("warnings", []),
+                        f"its worker was lost ({', '.join(lost[key])}); run again on another worker",
+                    ]
+            on_result(key, rec)
     except BaseException:
         with contextlib.suppress(Exception):
             client.cancel(list(futures), force=True)

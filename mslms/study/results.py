@@ -2,9 +2,10 @@
 worst-case table.
 
 A point's folder ``DIR/points/<id>/`` holds ``point.json`` (its overrides, controller, status, error line,
-wall time, the worker and the digest of its resolved scene) and, when it ran to the end (ok or diverged),
-``summary.json``: the very file ``mslms run`` writes.  ``summary.json`` is written last and is the mark of a
-finished point; a rerun of the same command skips a point whose ``summary.json`` exists for the same scene.
+wall time, the worker, the workers lost under it before, the digest of its resolved scene) and, when it ran
+to the end (ok or diverged), ``summary.json``: the very file ``mslms run`` writes.  ``summary.json`` is
+written last and is the mark of a finished point; a rerun of the same command skips a point whose
+``summary.json`` exists for the same scene.
 
 Attenuation columns (dB, positive = reduced; a line's figure in the shaft-angle domain, as in
 ``summary.json``): per line ``LABEL worst_db`` (the worst error sensor), ``LABEL mean_db`` (the mean over
@@ -67,6 +68,7 @@ def store(out: Path, point: Point, rec: dict, digest: str) -> None:
         "controller": point.controller,
         "scene_digest": digest,
         **{k: rec.get(k) for k in ("status", "error", "wall_s", "worker", "identification", "referenced")},
+        "lost_workers": rec.get("lost_workers", []),
         "warnings": rec.get("warnings", []),
     }
     write_json(d / "point.json", meta)

@@ -143,6 +143,7 @@ def run_sweep(
         "counts": counts,
         "resumed": n_resumed,
         "run": len(todo),
+        "lost_worker_retries": sum(len(records[p.id].get("lost_workers") or []) for p in todo if p.id in records),
         "workers": n_workers,
         "timing_s": {"startup": round(startup_s, 3), "compute": round(compute_s, 3), "wall": round(wall_s, 3)},
     }
