@@ -3,7 +3,8 @@
 The controllers are built exactly as a run of ``gearbox_realistic`` builds them (its identified path, its
 tuning, its references): FxLMS on the three mesh harmonics (the baseline of the table), ``fxlms-all`` (every
 one of the 21 lines referenced, 42 reference channels), and MPSM-LMS with the lines law at fixed frequencies
-and synchronised to the tachometer (21 lines over a 40-sample horizon).  Each runs the compiled block loop on
+and synchronised to the tachometer (21 lines over the scene's 80-sample horizon, and over the 40 samples of
+its tuning before).  Each runs the compiled block loop on
 the same signals (a drifting-speed reference of the scene's tachometer, lines at the sensors) through the
 identified path, in ``--rounds`` interleaved rounds; the table gives the best round's time per tick, the
 spread (worst round over best) and the ratio to FxLMS's best.  A controller that diverges is refused (a
@@ -28,6 +29,7 @@ CHOICES = (
     ("fxlms-all", "fxlms-all", []),
     ("mpsm-lms lines, fixed", "mpsm-lms", [("controller.line_sync", "fixed")]),
     ("mpsm-lms lines, tach", "mpsm-lms", []),
+    ("mpsm-lms tach, horizon 40", "mpsm-lms", [("controller.horizon", 40), ("controller.lam", 0.01)]),
 )
 
 
