@@ -264,6 +264,7 @@ def _cmd_sweep(args) -> int:
         seed=args.seed,
         controllers=args.controllers,
         fixed=[parse_override(s) for s in args.set],
+        cases=args.cases,
         out=args.out,
         workers=args.workers,
         scheduler=args.scheduler,
@@ -422,6 +423,11 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--samples", type=int, help="number of random draws (with --random)")
     pw.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
     pw.add_argument("--controllers", help="run every point once per controller, e.g. off,fxlms,mpsm-lms")
+    pw.add_argument(
+        "--cases",
+        metavar="FILE",
+        help="TOML of [[case]] tables of overrides that go together, one point each (or a shipped study's name)",
+    )
     where = pw.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local worker processes (default: the number of CPUs)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="use a running Dask scheduler instead")

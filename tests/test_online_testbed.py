@@ -172,3 +172,38 @@ def test_model_based_parts_are_redesigned_from_the_online_model(monkeypatch):
     outcome = mp.refresh_from_online()
     assert outcome.startswith("rejected: predicted closed-loop spectral radius 1.5000")
     assert np.array_equal(mp.kernel.section("Kz"), before) and mp.design is not None
+
+
+def test_every_line_at_the_end_is_measured_against_the_changed_plants_passive_level(bench_run):
+    """``changes[-1].at_end``: the final window's lines against the control-off level of the plant as
+    changed (the run's own passive_after record), recomputed here from the record with the shaft angle
+    integrated from the recorded speed (not the references the summary reads it from)."""
+    from mslms.metrics.orders import order_amplitudes
+    from mslms.study.results import change_columns
+    from mslms.testbed.evaluate import summarize
+
+    _, r = bench_run
+    s = summarize(r)
+    end = s["changes"][-1]["at_end"]
+    w = min(r.n_off // 2, (r.n_samples - r.n_off) // 2)
+    f = np.asarray(r.shaft_hz, float)
+    theta = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
+    labels = list(end["attenuation_db"])
+    assert {"1xGM", "2xGM"} <= set(labels)
+    f0 = r.scene.excitation.shaft_hz
+    orders = np.array([dict(r.lines)[lab] / f0 for lab in labels])
+    amps = order_amplitudes(r.error[-w:], theta[-w:], orders, r.control_hz, with_floor=False)
+    passive = r.passive_after["soft"]
+    for i, lab in enumerate(labels):
+        want = 20 * np.log10(passive[lab][0] / amps[i, 0])
+        assert end["attenuation_db"][lab]["foot_force:z"] == pytest.approx(want, abs=0.01), lab
+    above = [
+        v["foot_force:z"]
+        for lab, v in end["attenuation_db"].items()
+        if v["foot_force:z"] < end["floor_db"][lab]["foot_force:z"] - 3.0
+    ]
+    assert end["worst_db"] == pytest.approx(min(above), abs=0.01)
+    assert all(item.endswith(" foot_force:z") for item in end["raised"])
+    cols = change_columns(s)
+    assert cols["change_end_worst_db"] == end["worst_db"] and cols["change_end_raised"] == len(end["raised"])
+    assert cols["change_recovered_s"] == s["changes"][-1]["recovered_after_s"]

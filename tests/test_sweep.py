@@ -22,7 +22,7 @@ import pytest
 
 from mslms.cli import main
 from mslms.study.results import load_done, point_row, store
-from mslms.study.sweep import Axis, Distribution, Point, SceneSource, Study, point_scene
+from mslms.study.sweep import Axis, Distribution, Point, SceneSource, Study, point_scene, validate
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = str(REPO / "scenes" / "bench_strut.toml")
@@ -542,3 +542,100 @@ def test_a_lost_worker_costs_the_point_one_retry_on_another_worker(tmp_path):
     store(tmp_path, point, once, "digest")
     meta = json.loads((tmp_path / "points" / point.id / "point.json").read_text())
     assert meta["lost_workers"] == once["lost_workers"] and meta["status"] == "ok"
+
+
+def _cases_file(tmp_path, text: str) -> str:
+    p = tmp_path / "cases.toml"
+    p.write_text(text)
+    return str(p)
+
+
+def test_cases_are_points_of_overrides_that_go_together(tmp_path):
+    """Each [[case]] is one set of overrides; the points are cases x grid x controllers, case keys are swept
+    keys, and the shipped studies are found by name and build valid scenes for every point."""
+    cases = _cases_file(
+        tmp_path,
+        '[[case]]\n"plant.mass_scale" = 0.9\n"sim.seed" = 2\n\n[[case]]\n"plant.mass_scale" = 1.1\n',
+    )
+    st = Study.parse(BENCH, ["plant.stiffness_scale=0.9,1.1"], cases=cases, controllers="off,fxlms")
+    pts = st.points()
+    assert len(pts) == st.n_points == 2 * 2 * 2
+    assert st.swept_keys == ["plant.mass_scale", "sim.seed", "plant.stiffness_scale"]
+    assert dict(pts[0].overrides) == {"plant.mass_scale": 0.9, "sim.seed": 2, "plant.stiffness_scale": 0.9}
+    assert dict(pts[-1].overrides) == {"plant.mass_scale": 1.1, "plant.stiffness_scale": 1.1}
+    assert st.describe()["cases"][1] == {"plant.mass_scale": 1.1}
+    for scene, name, n in (("gearbox_plant_change", "plant_changes", 9), ("gearbox_actuator_fault", "faults", 40)):
+        study = Study.parse(str(REPO / "scenes" / f"{scene}.toml"), cases=name)
+        assert len(study.cases) == n and study.cases_file.endswith(f"{name}.toml")
+        validate(study, SceneSource.read(study.scene), study.points())
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[other]\nx = 1\n", "unknown table 'other'"),
+        ("", "no [[case]] table"),
+        ("[[case]]\n", "case 1 is empty"),
+        ('[[case]]\n"plant.mass_scale" = 1.1\n[[case]]\n"plant.mass_scale" = 1.1\n', "case 2 repeats"),
+        ("[[case]]\nmass = 1.1\n", 'must be "SECTION.KEY" = value'),
+        ("[[case\n", "cannot read it as TOML"),
+    ],
+)
+def test_a_bad_cases_file_is_one_line_naming_it(tmp_path, text, words):
+    with pytest.raises(ValueError, match="--cases") as e:
+        Study.parse(BENCH, cases=_cases_file(tmp_path, text))
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_case_key_given_twice_and_an_unknown_study_are_refused(tmp_path):
+    cases = _cases_file(tmp_path, '[[case]]\n"plant.mass_scale" = 0.9\n')
+    with pytest.raises(ValueError, match=r"--grid plant\.mass_scale: already given by --cases"):
+        Study.parse(BENCH, ["plant.mass_scale=1,2"], cases=cases)
+    with pytest.raises(ValueError, match=r"no shipped study of that name .*plant_changes"):
+        Study.parse(BENCH, cases="no_such_study")
+
+
+def test_change_and_fault_columns_of_a_summary():
+    """The study columns read what summary.json says (a hand-made summary: the oracle is its own numbers)."""
+    from mslms.study.results import change_columns, fault_columns
+
+    s = {
+        "changes": [
+            {
+                "recovered_after_s": 1.2,
+                "worst_loss_db": 9.0,
+                "at_end": {
+                    "worst_db": -4.5,
+                    "raised": ["a x"],
+                    "attenuation_db": {"a": {"x": -4.5}, "1xGM": {"x": 31.0, "y": 50.0}},
+                    "floor_db": {"a": {"x": 20.0}, "1xGM": {"x": 40.0, "y": 51.0}},
+                },
+            }
+        ],
+        "faults": {
+            "injected": [{"target": "sensor", "channel": "f0", "kind": "gain"}],
+            "sensors": [
+                {"sensor": "f0", "first_isolated_s": 1.5, "isolated_at_end": True},
+                {"sensor": "f1", "first_isolated_s": None, "isolated_at_end": False},
+            ],
+            "actuators": [{"actuator": "p0", "first_isolated_s": 1.2, "isolated_at_end": False}],
+        },
+        "tones": [{"label": "1xGM", "attenuation_db": {"f0": -10.0, "f1": 35.0}}],
+    }
+    assert change_columns(s) == {
+        "change_recovered_s": 1.2,
+        "change_worst_loss_db": 9.0,
+        "change_end_worst_db": -4.5,
+        "change_end_raised": 1,
+    }
+    # over the referenced lines: 1xGM at y is within 3 dB of its floor (the noise's figure, left out)
+    assert change_columns(s, {"1xGM"}) | {} == change_columns(s) | {
+        "change_end_ref_worst_db": 31.0,
+        "change_end_ref_raised": 0,
+    }
+    assert fault_columns(s, {"1xGM"}) == {
+        "fault_detected_s": 1.2,
+        "fault_isolated": "f0",
+        "1xGM healthy_worst_db": 35.0,
+    }
+    assert change_columns({"changes": None}) == {} and fault_columns({"faults": None}, set()) == {}

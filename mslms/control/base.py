@@ -22,9 +22,10 @@ from ..core.validation import check_array, check_float, check_int
 from .actuator_health import ActuatorHealth, decide, path_gains
 from .kernels import tick as _tick
 from .kernels.buffers import KernelBuffers
-from .kernels.codes import DivergenceReason, FeedbackLaw, FeedforwardRule, OnlineScheme, Predictor
+from .kernels.codes import DivergenceReason, FeedbackLaw, FeedforwardRule, OnlineScheme, Predictor, SensorIsolation
 from .online import OnlinePath, resized_fir
 from .paths import ARXModel, ControlPath
+from .sensor_health import gain_fault
 
 
 def pfield(
@@ -123,6 +124,10 @@ class Watchdog:
         check_int("watchdog.stuck_samples", self.stuck_samples, low=2)
         check_int("watchdog.recover_samples", self.recover_samples, low=1)
         check_float("watchdog.isolate_ratio_db", self.isolate_ratio_db, 0.0, low_open=True)
+
+
+#: each restart after a divergence (online identification) scales the feedforward step by this
+RESTART_STEP = 0.5
 
 
 @dataclass(frozen=True)
@@ -374,9 +379,36 @@ class Controller:
         self.reset()
 
     def reset(self) -> None:
-        """Zero weights and histories, re-arm the watchdog; parameters and design are kept."""
+        """Zero weights and histories, re-arm the watchdog; parameters (the step a restart halved: as built)
+        and design are kept."""
+        if getattr(self, "_mu_start", None) is not None:
+            self.kernel.set_parameters(mu=self._mu_start)
         self.kernel.reset(self._design_arrays)
         self._reset_online()
+
+    def restart_after_divergence(self) -> Divergence | None:
+        """Start again after the watchdog stopped the controller: weights and histories from zero, the online
+        model, its schedule and the isolations kept (:meth:`KernelBuffers.restart
+        <mslms.control.kernels.buffers.KernelBuffers.restart>`), so a wrong model shows as an excess and is
+        identified again while the controller stands still.  Returns the stop it cleared; None (nothing done)
+        while running or without online identification (a fixed model would diverge again the same way)."""
+        d = self.divergence
+        if d is None or not self.online.on:
+            return None
+        k = self.kernel
+        if not hasattr(self, "_mu_start"):
+            self._mu_start = k.parameter("mu")
+        # a step that was stable on the plant as designed can be past the bound of the plant as it is now (a
+        # heavier deck nearer its mode: more gain at the lines): each restart halves the feedforward's step
+        k.set_parameters(mu=k.parameter("mu") * RESTART_STEP)
+        k.restart(self._design_arrays)
+        return d
+
+    @property
+    def step_scale(self) -> float:
+        """The feedforward step now over the one the controller was built with (halved at each restart)."""
+        mu0 = getattr(self, "_mu_start", None)
+        return 1.0 if not mu0 else self.kernel.parameter("mu") / mu0
 
     def _reset_online(self) -> None:
         """Online identification back to its start: the initial model, the lowest noise level, no history."""
@@ -386,6 +418,8 @@ class Controller:
         step = self.online.mu_min if self.online.scheme == "cleaned" else self.online.mu
         self.kernel.reset_online(self.path.fir, self.online.min_gain2, step)
         self._actuators = [ActuatorHealth() for _ in range(self.n_act)]
+        self._refits_judged = 0
+        self._row_reference = self.kernel.view("sp").copy()
 
     @property
     def uses_path_model(self) -> bool:
@@ -434,6 +468,27 @@ class Controller:
         if all(h.isolated for h in self._actuators):  # nothing sane is left to control with: stop, as the kernels do
             k.stop(DivergenceReason.ALL_ACTUATORS_ISOLATED)
         return events
+
+    def supervise_sensors(self) -> list[tuple[int, float]]:
+        """Sensor gain faults through the online model (:mod:`.sensor_health`), judged once per least-squares
+        refit (the model it gives is the one good enough to compare rows on) against the model of the last
+        judgement (the offline one at first): a sensor whose row alone was scaled is isolated for good.
+        Returns the (sensor, gain dB) isolated now; none without online identification and sensor screening,
+        once diverged, or between refits."""
+        if not self.online.on or not self.watchdog.isolate_sensors or self.diverged:
+            return []
+        refits = int(self.kernel.online_state()["refits"])
+        if refits <= self._refits_judged:
+            return []
+        self._refits_judged = refits
+        sp = self.kernel.view("sp")
+        in_service = [not h["isolated"] for h in self.sensor_health()]
+        found = gain_fault(sp, self._row_reference, in_service)
+        if found is None:
+            self._row_reference = sp.copy()  # the plant as it is now is the reference of the next judgement
+            return []
+        self.kernel.isolate_sensor(found[0], SensorIsolation.GAIN)
+        return [found]
 
     def actuator_health(self) -> list[dict[str, Any]]:
         """Per actuator: ``isolated`` (now), ``level_db`` and ``gain`` (the latest column level and gain

@@ -12,7 +12,8 @@ Attenuation columns (dB, positive = reduced; a line's figure in the shaft-angle 
 the sensors) and ``LABEL at_floor``, whether the worst sensor's line is within 3 dB of its measurement floor
 (the record shows no more); ``ref_worst_db`` is the worst of the worst-sensor values over the lines the
 tachometer references (the lines the feedforward cancels), ``ref_mean_db`` the mean of the means over them;
-``broadband_worst_db`` / ``broadband_mean_db`` likewise for the broadband attenuation.
+``broadband_worst_db`` / ``broadband_mean_db`` likewise for the broadband attenuation.  A run with plant
+changes or injected faults adds the columns of :func:`change_columns` and :func:`fault_columns`.
 """
 
 from __future__ import annotations
@@ -107,7 +108,63 @@ def point_row(point: Point, controller: str, keys: list[str], rec: dict) -> dict
     row["broadband_worst_db"], row["broadband_mean_db"] = _worst_mean(s["broadband_attenuation_db"])
     row["effort_rms_v"] = (s.get("effort") or {}).get("rms_v")
     row["convergence_time_s"] = s.get("convergence_time_s")
-    return row | tones
+    return row | tones | change_columns(s, referenced) | fault_columns(s, referenced)
+
+
+def change_columns(s: dict, referenced: set | None = None) -> dict:
+    """The last plant change of a run (``changes`` of ``summary.json``): ``change_recovered_s`` (from the
+    change until every referenced line is back to 30 dB at every sensor for good; empty when never),
+    ``change_worst_loss_db``, and at the end of the run against the changed plant's passive level
+    ``change_end_worst_db`` (the worst line over the sensors, where it stands above its floor),
+    ``change_end_raised`` (how many line-sensor pairs ended more than 3 dB above it), and the same two over
+    the ``referenced`` lines alone (``change_end_ref_worst_db``, ``change_end_ref_raised``); none without
+    changes."""
+    changes = s.get("changes") or []
+    if not changes:
+        return {}
+    c = changes[-1]
+    end = c.get("at_end") or {}
+    out = {
+        "change_recovered_s": c.get("recovered_after_s"),
+        "change_worst_loss_db": c.get("worst_loss_db"),
+        "change_end_worst_db": end.get("worst_db"),
+        "change_end_raised": len(end["raised"]) if "raised" in end else None,
+    }
+    if referenced is not None and "attenuation_db" in end:
+        att, floor = end["attenuation_db"], end["floor_db"]
+        vals = [
+            v
+            for lab in referenced
+            if lab in att
+            for k, v in att[lab].items()
+            if v is not None and floor[lab][k] is not None and v < floor[lab][k] - 3.0
+        ]
+        out["change_end_ref_worst_db"] = min(vals) if vals else None
+        out["change_end_ref_raised"] = sum(item.rsplit(" ", 1)[0] in referenced for item in end["raised"])
+    return out
+
+
+def fault_columns(s: dict, referenced: set) -> dict:
+    """A run with injected faults: ``fault_detected_s`` (the first isolation of a sensor or an actuator, s;
+    empty when none), ``fault_isolated`` (what is isolated at the end, ``;``-separated), and per referenced
+    line ``LABEL healthy_worst_db``: its worst attenuation over the sensors no sensor fault was injected on
+    (the healthy feet); none without faults."""
+    f = s.get("faults")
+    if not f or not f.get("injected"):
+        return {}
+    stacks = f["actuators"] if isinstance(f["actuators"], list) else []
+    rows = [(h["sensor"], h) for h in f["sensors"]] + [(h["actuator"], h) for h in stacks]
+    first = [h["first_isolated_s"] for _, h in rows if h["first_isolated_s"] is not None]
+    out = {
+        "fault_detected_s": min(first) if first else None,
+        "fault_isolated": ";".join(name for name, h in rows if h["isolated_at_end"]),
+    }
+    faulty = {x["channel"] for x in f["injected"] if x["target"] == "sensor" and x["kind"] != "none"}
+    for t in s["tones"]:
+        if t["label"] in referenced:
+            healthy = [v for k, v in t["attenuation_db"].items() if k not in faulty and v is not None]
+            out[f"{t['label']} healthy_worst_db"] = min(healthy) if healthy else None
+    return out
 
 
 def columns(rows: list[dict]) -> list[str]:

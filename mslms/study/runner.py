@@ -57,6 +57,7 @@ def run_sweep(
     figures: bool = True,
     reuse_identification: bool = True,
     connect_timeout_s: float = 3.0,
+    cases: str | None = None,
 ) -> SweepOutcome:
     """Run a study (the options of ``mslms sweep``; see :mod:`mslms.study.sweep` for their syntax).
 
@@ -67,7 +68,7 @@ def run_sweep(
         invalid, an unreachable scheduler.
     """
     t0 = time.perf_counter()
-    study = Study.parse(scene, list(grids), list(randoms), samples, seed, controllers, list(fixed))
+    study = Study.parse(scene, list(grids), list(randoms), samples, seed, controllers, list(fixed), cases)
     source = SceneSource.read(scene)
     points = study.points()
     scenes = validate(study, source, points)

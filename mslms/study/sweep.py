@@ -10,10 +10,13 @@ is a string):
   is uniform), ``normal(MU,SIGMA)`` and ``randint(A,B)`` (integers A..B, both included), drawn ``--samples``
   times from ``--seed``.  Each key has its own stream (seeded by the seed and the key), so adding a random
   parameter leaves the draws of the others unchanged;
-- ``--controllers A,B,...``: every point once per controller, as ``mslms run --controller`` runs it.
+- ``--controllers A,B,...``: every point once per controller, as ``mslms run --controller`` runs it;
+- ``--cases FILE``: a TOML file of ``[[case]]`` tables, each a set of ``"SECTION.KEY" = value`` overrides
+  that go together (a fault's target, channel, kind and value; a plant change's kind and target), one point
+  per case; a shipped study is found by name (``plant_changes``: ``scenes/studies/plant_changes.toml``).
 
-The points are the product of the grid points, the draws (the same draws for every grid point: common random
-numbers) and the controllers.  A point's id is a hash of its overrides and controller, so the same command
+The points are the product of the cases, the grid points, the draws (the same draws for every grid point:
+common random numbers) and the controllers.  A point's id is a hash of its overrides and controller, so the same command
 finds the same points again (resume).
 """
 
@@ -26,11 +29,12 @@ import tomllib
 import zlib
 from dataclasses import dataclass, field
 from itertools import product
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..testbed.resources import find_scene
+from ..testbed.resources import data_dir, find_scene
 from ..testbed.scene import Scene, load_scene, scene_from_mapping
 
 MAX_POINTS = 100_000
@@ -189,9 +193,54 @@ class Point:
         return ", ".join(parts) or "the scene as it is"
 
 
+def find_cases(ref: str) -> Path:
+    """The cases file ``ref`` names: an existing file, else a shipped study by name (``plant_changes`` or
+    ``plant_changes.toml`` in ``scenes/studies``)."""
+    p = Path(ref)
+    if p.is_file():
+        return p
+    shipped = data_dir("scenes") / "studies" / f"{p.stem}.toml"
+    if p.parent == Path(".") and p.suffix in ("", ".toml") and shipped.is_file():
+        return shipped
+    names = ", ".join(sorted(q.stem for q in (data_dir("scenes") / "studies").glob("*.toml")))
+    raise ValueError(f"--cases {ref}: no such file, and no shipped study of that name (shipped: {names or 'none'})")
+
+
+def load_cases(ref: str) -> tuple[str, tuple[tuple[tuple[str, Any], ...], ...]]:
+    """(path, cases) of a ``--cases`` file: each ``[[case]]`` table's ``"SECTION.KEY" = value`` pairs, in file
+    order; a ValueError naming the file and the case for anything else."""
+    path = find_cases(ref)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"--cases {path}: cannot read it as TOML ({str(exc).splitlines()[0]})") from None
+    extra = sorted(set(doc) - {"case"})
+    if extra:
+        raise ValueError(f"--cases {path}: unknown table {extra[0]!r}; the file holds [[case]] tables only")
+    cases = doc.get("case")
+    if not isinstance(cases, list) or not cases:
+        raise ValueError(f"--cases {path}: no [[case]] table; give at least one")
+    out, seen = [], set()
+    for i, case in enumerate(cases, 1):
+        if not case:
+            raise ValueError(f'--cases {path}: case {i} is empty; give its "SECTION.KEY" = value overrides')
+        for key, value in case.items():
+            if key.count(".") < 1 or isinstance(value, dict):
+                raise ValueError(
+                    f'--cases {path}: case {i}: {key!r} must be "SECTION.KEY" = value (quoted, with a value)'
+                )
+        items = tuple(case.items())
+        canon = _canonical(sorted(map(list, items)))
+        if canon in seen:
+            raise ValueError(f"--cases {path}: case {i} repeats an earlier case; each case once")
+        seen.add(canon)
+        out.append(items)
+    return str(path), tuple(out)
+
+
 @dataclass(frozen=True)
 class Study:
-    """What a sweep runs: a scene, fixed overrides, grid axes, random parameters and controllers."""
+    """What a sweep runs: a scene, fixed overrides, cases, grid axes, random parameters and controllers."""
 
     scene: str
     fixed: tuple[tuple[str, Any], ...] = ()
@@ -200,6 +249,8 @@ class Study:
     samples: int = 0
     seed: int = 0
     controllers: tuple[str, ...] | None = None
+    cases: tuple[tuple[tuple[str, Any], ...], ...] = ()
+    cases_file: str | None = None
 
     @classmethod
     def parse(
@@ -211,8 +262,10 @@ class Study:
         seed: int = 0,
         controllers: str | None = None,
         fixed: list[tuple[str, Any]] = (),
+        cases: str | None = None,
     ) -> Study:
         """The study of the command-line options; a ValueError (one line naming the option) when malformed."""
+        cases_file, case_list = load_cases(cases) if cases is not None else (None, ())
         axes = tuple(Axis.parse(g) for g in grids)
         dists = tuple(Distribution.parse(r) for r in randoms)
         if dists and samples is None:
@@ -231,15 +284,21 @@ class Study:
             if len(set(names)) != len(names):
                 raise ValueError(f"--controllers {controllers}: a controller is named twice")
         seen: dict[str, str] = {}
+        case_keys = list(dict.fromkeys(k for case in case_list for k, _ in case))
         for option, key in (
-            [("--set", k) for k, _ in fixed] + [("--grid", a.key) for a in axes] + [("--random", d.key) for d in dists]
+            [("--set", k) for k, _ in fixed]
+            + [("--cases", k) for k in case_keys]
+            + [("--grid", a.key) for a in axes]
+            + [("--random", d.key) for d in dists]
         ):
             if key in seen:
                 raise ValueError(f"{option} {key}: already given by {seen[key]}; each key once")
             seen[key] = option
-        if not axes and not dists and names is None:
-            raise ValueError("sweep needs at least one --grid SECTION.KEY=V1,V2,..., --random or --controllers")
-        study = cls(scene, tuple(fixed), axes, dists, samples or 0, seed, names)
+        if not axes and not dists and names is None and not case_list:
+            raise ValueError(
+                "sweep needs at least one --grid SECTION.KEY=V1,V2,..., --random, --cases or --controllers"
+            )
+        study = cls(scene, tuple(fixed), axes, dists, samples or 0, seed, names, case_list, cases_file)
         n = study.n_points
         if n > MAX_POINTS:
             raise ValueError(f"the sweep has {n} points; at most {MAX_POINTS} (fewer grid values or --samples)")
@@ -248,22 +307,25 @@ class Study:
     @property
     def n_points(self) -> int:
         n = int(np.prod([len(a.values) for a in self.axes], dtype=np.int64))
-        return n * max(self.samples, 1) * len(self.controllers or (None,))
+        return max(len(self.cases), 1) * n * max(self.samples, 1) * len(self.controllers or (None,))
 
     @property
     def swept_keys(self) -> list[str]:
-        return [a.key for a in self.axes] + [d.key for d in self.random]
+        case_keys = list(dict.fromkeys(k for case in self.cases for k, _ in case))
+        return case_keys + [a.key for a in self.axes] + [d.key for d in self.random]
 
     def points(self) -> list[Point]:
-        """Every point: grid points (first axis slowest), then draws, then controllers."""
+        """Every point: cases (in file order, slowest), grid points (first axis slowest), then draws, then
+        controllers."""
         draws = [d.draw(self.samples, self.seed) for d in self.random]
         rows = [tuple(zip([d.key for d in self.random], col, strict=True)) for col in zip(*draws, strict=True)]
         out = []
-        for combo in product(*(a.values for a in self.axes)):
-            grid = tuple(zip([a.key for a in self.axes], combo, strict=True))
-            for draw in rows or [()]:
-                for c in self.controllers or (None,):
-                    out.append(Point(self.fixed + grid + draw, c))
+        for case in self.cases or ((),):
+            for combo in product(*(a.values for a in self.axes)):
+                grid = tuple(zip([a.key for a in self.axes], combo, strict=True))
+                for draw in rows or [()]:
+                    for c in self.controllers or (None,):
+                        out.append(Point(self.fixed + case + grid + draw, c))
         return out
 
     def describe(self) -> dict:
@@ -275,6 +337,8 @@ class Study:
             "samples": self.samples,
             "seed": self.seed,
             "controllers": None if self.controllers is None else list(self.controllers),
+            "cases_file": self.cases_file,
+            "cases": [dict(c) for c in self.cases],
         }
 
 

@@ -120,7 +120,54 @@ def change_report(r: SimResult, track: dict | None) -> list[dict] | None:
             entry["recovered_to_db"] = RECOVERED_DB
             entry["recovered_after_s"] = None if rec is None else round(float(times[rec] - c.at_s), 4)
         out.append(entry)
+    end = _lines_at_end(r, changes[-1])
+    if end is not None:
+        out[-1]["at_end"] = end
     return out
+
+
+#: a line at the end of a run is raised when it is this much above the changed plant's passive level (and
+#: stands this much above its measurement floor, so that the figure is the line's, not the noise's)
+RAISED_DB = 3.0
+
+
+def _lines_at_end(r: SimResult, change) -> dict | None:
+    """Every line of the excitation at the end of the run against the passive level of the plant as the last
+    change left it (both in the shaft-angle domain, the summary's steady window at the end, a window of the
+    same length for the passive level): ``attenuation_db`` and ``floor_db`` per line and sensor, the
+    ``worst_db`` over lines and sensors where the line stands above its floor, and ``raised`` (``LABEL
+    SENSOR`` of the lines more than ``RAISED_DB`` above the passive level there); None when the change
+    falls inside the final window or its passive level is not known."""
+    fs = r.control_hz
+    w = min(r.n_off // 2, (r.n_samples - r.n_off) // 2)
+    start = r.n_samples - w
+    known = (r.passive_after or {}).get(change.name)
+    if w < 2 or known is None or change.at_s * fs >= start:
+        return None
+    nyq = 0.5 * fs / float(np.max(r.shaft_hz))
+    f0 = r.scene.excitation.shaft_hz
+    lines = [(lab, f / f0) for lab, f in r.lines if lab in known and 0 < f / f0 < nyq]
+    if not lines:
+        return None
+    orders = np.array([o for _, o in lines])
+    theta = shaft_angle(r)
+    a_on, floor_on = order_amplitudes(np.asarray(r.error[start:]), theta[start:], orders, fs)
+    passive = np.array([known[lab] for lab, _ in lines])
+    att, floor = ratio_db(passive, a_on, 1e-12), ratio_db(passive, floor_on, 1e-12)
+    above = att < floor - RAISED_DB  # the line, not the residual, is what the window reads
+    names = r.error_names
+    raised = [
+        f"{lab} {names[j]}"
+        for i, (lab, _) in enumerate(lines)
+        for j in range(len(names))
+        if above[i, j] and att[i, j] < -RAISED_DB
+    ]
+    return {
+        "attenuation_db": _per_line([lab for lab, _ in lines], names, att),
+        "floor_db": _per_line([lab for lab, _ in lines], names, floor),
+        "worst_db": round(float(np.min(att[above])), 2) if np.any(above) else None,
+        "raised": raised,
+    }
 
 
 def online_report(r: SimResult) -> dict | None:

@@ -81,6 +81,7 @@ def summarize(r: SimResult) -> dict:
         "divergence": None
         if not r.diverged
         else {"time_s": round(r.divergence_index / r.control_hz, 6), "reason": r.divergence_reason},
+        "restarts": list(r.restarts),
         "tones": tones,
         "broadband_attenuation_db": {s: finite_or_none(v) for s, v in zip(r.error_names, bb, strict=True)},
         "convergence_time_s": None if t_conv is None else round(float(t_conv), 4),
@@ -202,6 +203,11 @@ def tone_table(summary: dict) -> str:
         lines.append(
             f"* within {NEAR_FLOOR_DB:g} dB of the line's measurement floor (shaft-angle domain): the record "
             "shows no more"
+        )
+    for x in summary.get("restarts") or []:
+        lines.append(
+            f"diverged at {x['diverged_s']:g} s ({x['reason']}); started again at {x['restarted_s']:g} s, "
+            f"re-identifying the path, step x{x['step_scale']:g}"
         )
     eff = summary["effort"]
     if eff:

@@ -31,7 +31,7 @@ from .fault_kinds import A_DEAD, A_GAIN, A_SIGN, A_STUCK, S_DROPOUT, S_GAIN, S_N
 # numba's cache of :func:`run_ticks` is keyed on this file only, not on the controller kernels it compiles in:
 # the digest of the kernel package (mslms.control.kernels.digest) is written here so that a change there
 # changes this file too (tests/test_compiled_loop.py fails until it is updated), and no stale loop is loaded
-KERNELS_DIGEST = "f75eaf5a0821894e"
+KERNELS_DIGEST = "2ccb267f5e50aac8"
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
 

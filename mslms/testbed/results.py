@@ -79,6 +79,8 @@ class SimResult:
     online: dict | None = None  # online path identification over time (mslms.testbed.online_track)
     # per plant change, the referenced lines' control-off amplitudes (n_lines, L) of the changed plant
     passive_after: dict | None = None
+    # each restart after a divergence (online identification): diverged_s, reason, restarted_s (excited run's time)
+    restarts: list = field(default_factory=list)
 
     @property
     def diverged(self) -> bool:

@@ -212,6 +212,9 @@ class ControllerSection:
     # and its model takes effect at the tick the work ends (0: at once, the loop stalls for the solve)
     online_refit_work: int = 500_000
     online_refresh_s: float = 0.25
+    # with online identification, a controller the watchdog stopped starts again (re-identifying the path as
+    # it goes) at most this many times in a run (0: the stop is final, as it is without online identification)
+    restarts: int = 2
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
     tuning: dict = field(default_factory=dict)
@@ -228,6 +231,8 @@ class ControllerSection:
             err("structure", self.structure, " or ".join(STRUCTURES))
         if self.limit_v < 0:
             err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
+        if self.restarts < 0:
+            err("restarts", self.restarts, "an integer >= 0 (0: a divergence stops the controller for good)")
         if self.online_path not in SCHEMES:
             err("online_path", self.online_path, " or ".join(SCHEMES))
         if self.reference_filter not in REFERENCE_FILTERS:

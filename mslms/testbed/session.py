@@ -69,6 +69,11 @@ class Block:
     followers: tuple[LoopRecord, ...]
 
 
+#: a restart after a divergence waits this long with the drive at zero (lightly damped modes ring down by
+#: about e^-3 in it: the bench strut's 100 Hz, 5 % mode, the deck modes of the gearbox)
+RESTART_HOLD_S = 0.1
+
+
 class RunSession:
     """A run's loop driven block by block, with one hook between blocks (see the module docstring).
 
@@ -102,6 +107,10 @@ class RunSession:
         The names of the plant changes made so far (a :meth:`reset` does not undo them).
     track : OnlineTrack or None
         The online snapshots since the last switch-on, when recorded.
+    restarts : list of dict
+        Since the last switch-on, each time the controller was started again after a divergence
+        (``controller.restarts``, with online identification only): ``diverged_tick``, ``reason``,
+        ``restarted_tick`` (session ticks) and ``step_scale`` (the feedforward step then over the built one).
     """
 
     #: ticks per loop call at most: bounds the generated inputs, keeps Ctrl-C and the progress bar live
@@ -135,6 +144,9 @@ class RunSession:
         self.made: set[str] = set()
         self.ctrl = None
         self.track: OnlineTrack | None = None
+        self.max_restarts = int(testbed.scene.controller.restarts)
+        self.restart_hold_ticks = round(RESTART_HOLD_S * self.control_hz)
+        self.restarts: list[dict] = []
         self._tick = 0
         self._on_tick = 0  # tick of the last switch-on: the supervision schedule counts from it
         self._next_refresh = 0
@@ -194,6 +206,7 @@ class RunSession:
             self.arm(e_off, ctrl)
         self.ctrl = ctrl
         self._on_tick = self._tick
+        self.restarts = []
         self._next_refresh = self._tick + self.refresh_ticks
         self.track = OnlineTrack(ctrl, self.control_hz) if self.record_online and self.supervising else None
         self._boundary()
@@ -289,13 +302,17 @@ class RunSession:
         self._make_changes(t)
 
     def _supervise(self, t: int) -> None:
-        """Actuator supervision, the redesign when due and the snapshot, from the online model as it is now."""
+        """A restart after a divergence when one is due, then actuator and sensor supervision, the redesign
+        when due and the snapshot, from the online model as it is now."""
         ctrl, track = self.ctrl, self.track
+        self._restart(t)
         events = ctrl.supervise_actuators()
         if track is not None:
             track.supervised(t, events)
         for m, what in events:
             self._note(f"actuator {self.plant.actuator_names[m]} {'isolated' if what == 'isolate' else 'taken back'}")
+        for l, gain_db in ctrl.supervise_sensors():
+            self._note(f"sensor {self.plant.error_names[l]} isolated: its gain changed by {gain_db:+.1f} dB")
         if t >= self._next_refresh and not ctrl.diverged:
             outcome = ctrl.refresh_from_online()
             if track is not None:
@@ -305,6 +322,33 @@ class RunSession:
             self._next_refresh += r * max(1, math.ceil((t - self._next_refresh + 1) / r))
         if track is not None:
             track.snapshot(t, self._shaft_hz)
+
+    def _restart(self, t: int) -> None:
+        """A controller the watchdog stopped starts again (re-identifying as it goes), at the first snapshot
+        tick after the stop (the schedule's grid, so a run cut into other chunks restarts at the same tick),
+        ``max_restarts`` times at most; the stop after the last one stays."""
+        ctrl = self.ctrl
+        if not ctrl.diverged or len(self.restarts) >= self.max_restarts or (t - self._on_tick) % self.snapshot_ticks:
+            return
+        if t - (self._on_tick + ctrl.divergence.index) < self.restart_hold_ticks:
+            return  # the structure still rings from the drive that diverged: the watchdog would stop it at once
+        d = ctrl.restart_after_divergence()
+        if d is None:
+            return
+        self.restarts.append(
+            {
+                "diverged_tick": self._on_tick + d.index,
+                "reason": d.reason,
+                "restarted_tick": t,
+                "step_scale": ctrl.step_scale,
+            }
+        )
+        fs = self.control_hz
+        self._note(
+            f"{ctrl.name} diverged at {(self._on_tick + d.index) / fs:.3f} s ({d.reason}); started again at "
+            f"{t / fs:.3f} s, re-identifying, step x{ctrl.step_scale:g} (restart {len(self.restarts)} of "
+            f"{self.max_restarts})"
+        )
 
     def _make_changes(self, t: int) -> None:
         """The plant changes due at or before ``t`` not made yet, to every loop's plant, between two ticks."""

@@ -413,6 +413,15 @@ class Testbed:
             actuator_health=_actuator_health(ctrl, plant.actuator_names, n_off),
             online=online,
             passive_after=passive,
+            restarts=[
+                {
+                    "diverged_s": round(x["diverged_tick"] / control_hz, 6),
+                    "reason": x["reason"],
+                    "restarted_s": round(x["restarted_tick"] / control_hz, 6),
+                    "step_scale": x["step_scale"],
+                }
+                for x in sess.restarts
+            ],
         )
 
     def _order_labels(self, gen: GearMeshGenerator) -> list[str]:

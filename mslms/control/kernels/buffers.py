@@ -25,6 +25,7 @@ from .codes import (
     Predictor,
     RefitStage,
 )
+from .supervision import Supervision
 from .tick import update
 
 #: the sections a reset zeroes (weights, histories, the state of every concern); parameters, the path model
@@ -87,7 +88,7 @@ def _member(enum, value, what):
         raise ValueError(f"{what} must be one of {valid}, got {value!r}") from None
 
 
-class KernelBuffers:
+class KernelBuffers(Supervision):
     """A controller's integer and float buffers, and the named ways to read and write them.
 
     Parameters
@@ -284,26 +285,6 @@ class KernelBuffers:
 
     def set_online_active(self, active: bool) -> None:
         self.ib[Lo.I_OACT] = int(bool(active))
-
-    def isolate_actuator(self, m: int, isolated: bool) -> None:
-        """Mark actuator ``m`` isolated (no control drive, probed at the full level) or back in service."""
-        self.view("ah")[m, Lo.A_ISO] = 1.0 if isolated else 0.0
-
-    def actuator_projection(self) -> np.ndarray:
-        """Per actuator, the online model's projection on its own column, E[f ŝv_m] / E[ŝv_m²] (M,): 0 for a
-        right model, the column's relative gain error otherwise (what the actuator supervisor reads)."""
-        ah = self.view("ah")
-        return ah[:, Lo.A_FS] / ah[:, Lo.A_SS]
-
-    def reset_online_floors(self) -> None:
-        """The online schedule's floors to the levels now: after a known change of the plant."""
-        osp = self.section("os")
-        osp[Lo.O_FLF], osp[Lo.O_FLE] = osp[Lo.O_PF], osp[Lo.O_PE]
-
-    def stop(self, reason: DivergenceReason) -> None:
-        """Stop the controller from Python (the actuator supervisor), as the kernels' tick does."""
-        self.ib[Lo.I_DIV], self.ib[Lo.I_DIVK], self.ib[Lo.I_DIVWHY] = 1, self.ib[Lo.I_K], int(reason)
-        self.section("y")[:] = 0.0
 
     # ---- reading ----------------------------------------------------------------------------------------
     @property

@@ -89,12 +89,14 @@ class SensorIsolation(IntEnum):
     NONFINITE = 1
     STUCK = 2
     IMPLAUSIBLE = 3
+    GAIN = 4  # set from Python, by the sensor supervisor (its row of the online model scaled): held
 
 
 SENSOR_ISOLATION_TEXT = {
     SensorIsolation.NONFINITE: "non-finite reading",
     SensorIsolation.STUCK: "stuck (the same reading repeated)",
     SensorIsolation.IMPLAUSIBLE: "implausible level",
+    SensorIsolation.GAIN: "gain changed (its row of the online path model scaled)",
 }
 
 
@@ -139,7 +141,7 @@ PRED_HOLD, PRED_AR, PRED_FIXED, PRED_LINES = map(int, Predictor)
 ONL_OFF, ONL_ERIKSSON, ONL_CLEANED = map(int, OnlineScheme)
 RF_IDLE, RF_NOISE, RF_DIAG, RF_REFS, RF_START, RF_CG, RF_CHECK, RF_JUMP, RF_SWAP = map(int, RefitStage)
 LOOP_GENERAL, LOOP_SISO_LMS, LOOP_SISO = map(int, BlockLoop)
-ISO_NONFINITE, ISO_STUCK, ISO_IMPLAUSIBLE = (int(m) for m in SensorIsolation if m)
+ISO_NONFINITE, ISO_STUCK, ISO_IMPLAUSIBLE, ISO_GAIN = (int(m) for m in SensorIsolation if m)
 (
     DIV_ERROR,
     DIV_STATE,

@@ -22,7 +22,7 @@ PACKAGE = Path(__file__).resolve().parent
 CONSUMERS = (PACKAGE.parents[1] / "testbed" / "loop_kernel.py",)
 #: the package's Python-side modules: no compiled code, so they are not part of the digest (an edit there
 #: compiles nothing again)
-PYTHON_SIDE = ("__init__.py", "buffers.py", "digest.py")
+PYTHON_SIDE = ("__init__.py", "buffers.py", "digest.py", "supervision.py")
 _LINE = re.compile(rb'^KERNELS_DIGEST = "[0-9a-f]*"', re.MULTILINE)
 _BLANK = b'KERNELS_DIGEST = ""'
 

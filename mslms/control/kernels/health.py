@@ -32,7 +32,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f75eaf5a0821894e"
+KERNELS_DIGEST = "2ccb267f5e50aac8"
 
 
 @_inline

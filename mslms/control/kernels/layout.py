@@ -14,7 +14,7 @@ from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f75eaf5a0821894e"
+KERNELS_DIGEST = "2ccb267f5e50aac8"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------

@@ -71,7 +71,7 @@ from .noise import _gauss
 from .refit import REFIT_MIN_RATIO, _refit_slice
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f75eaf5a0821894e"
+KERNELS_DIGEST = "2ccb267f5e50aac8"
 
 
 @_inline

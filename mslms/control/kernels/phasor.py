@@ -7,7 +7,7 @@ import numpy as np
 from .common import _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "f75eaf5a0821894e"
+KERNELS_DIGEST = "2ccb267f5e50aac8"
 
 
 #: the phasor filtered reference refreshes a pair's gains when its frequency has moved by more than this over
