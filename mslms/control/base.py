@@ -167,6 +167,7 @@ class Controller:
     ff_rule: ClassVar[FeedforwardRule] = FeedforwardRule.NONE
     fb_law: ClassVar[FeedbackLaw] = FeedbackLaw.NONE
     needs_path: ClassVar[bool] = False
+    _mu_start: float | None = None  # the feedforward step as built, once a restart has halved it
 
     def __init__(
         self,
@@ -381,7 +382,7 @@ class Controller:
     def reset(self) -> None:
         """Zero weights and histories, re-arm the watchdog; parameters (the step a restart halved: as built)
         and design are kept."""
-        if getattr(self, "_mu_start", None) is not None:
+        if self._mu_start is not None:
             self.kernel.set_parameters(mu=self._mu_start)
         self.kernel.reset(self._design_arrays)
         self._reset_online()
@@ -396,7 +397,7 @@ class Controller:
         if d is None or not self.online.on:
             return None
         k = self.kernel
-        if not hasattr(self, "_mu_start"):
+        if self._mu_start is None:
             self._mu_start = k.parameter("mu")
         # a step that was stable on the plant as designed can be past the bound of the plant as it is now (a
         # heavier deck nearer its mode: more gain at the lines): each restart halves the feedforward's step
@@ -407,8 +408,7 @@ class Controller:
     @property
     def step_scale(self) -> float:
         """The feedforward step now over the one the controller was built with (halved at each restart)."""
-        mu0 = getattr(self, "_mu_start", None)
-        return 1.0 if not mu0 else self.kernel.parameter("mu") / mu0
+        return 1.0 if not self._mu_start else self.kernel.parameter("mu") / self._mu_start
 
     def _reset_online(self) -> None:
         """Online identification back to its start: the initial model, the lowest noise level, no history."""
