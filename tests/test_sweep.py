@@ -639,3 +639,32 @@ def test_change_and_fault_columns_of_a_summary():
         "1xGM healthy_worst_db": 35.0,
     }
     assert change_columns({"changes": None}) == {} and fault_columns({"faults": None}, set()) == {}
+
+
+def test_cases_run_through_the_command_line_with_their_columns(tmp_path, capsys):
+    """`mslms sweep --cases FILE`: each case is a point, its keys are columns of sweep.csv (empty where a case
+    leaves one out), and each point's summary is the one a plain run of its overrides gives."""
+    cases = _cases_file(tmp_path, '[[case]]\n"plant.mass_scale" = 0.9\n\n[[case]]\n"plant.stiffness_scale" = 1.1\n')
+    out = tmp_path / "sweep"
+    rc = main(
+        [
+            "sweep",
+            BENCH,
+            "--cases",
+            cases,
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--no-figures",
+            *_sets(),
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    rows = _read_csv(out / "sweep.csv")
+    assert [(r["plant.mass_scale"], r["plant.stiffness_scale"]) for r in rows] == [("0.9", ""), ("", "1.1")]
+    data = json.loads((out / "sweep.json").read_text())
+    assert data["study"]["cases"] == [{"plant.mass_scale": 0.9}, {"plant.stiffness_scale": 1.1}]
+    summary = json.loads((out / "points" / rows[1]["point_id"] / "summary.json").read_text())
+    _same_run(summary, _plain_run([*SHORT.items(), ("plant.stiffness_scale", 1.1)]))
