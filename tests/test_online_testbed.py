@@ -181,13 +181,13 @@ def test_every_line_at_the_end_is_measured_against_the_changed_plants_passive_le
     from mslms.metrics.orders import order_amplitudes
     from mslms.study.results import change_columns
     from mslms.testbed.evaluate import summarize
+    from mslms.testbed.order_track import angle_from_speed
 
     _, r = bench_run
     s = summarize(r)
     end = s["changes"][-1]["at_end"]
     w = min(r.n_off // 2, (r.n_samples - r.n_off) // 2)
-    f = np.asarray(r.shaft_hz, float)
-    theta = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
+    theta = angle_from_speed(r.shaft_hz, r.control_hz)
     labels = list(end["attenuation_db"])
     assert {"1xGM", "2xGM"} <= set(labels)
     f0 = r.scene.excitation.shaft_hz

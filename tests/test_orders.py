@@ -119,6 +119,7 @@ def test_a_run_summary_carries_the_order_domain_figures_and_their_floors():
     import io
 
     from mslms.testbed.evaluate import steady_windows, summarize
+    from mslms.testbed.order_track import angle_from_speed
     from mslms.testbed.scene import load_scene
     from mslms.testbed.testbed import Testbed
 
@@ -128,8 +129,7 @@ def test_a_run_summary_carries_the_order_domain_figures_and_their_floors():
     summary = summarize(r)
     off, on = steady_windows(r)
     # the simulation's shaft angle integrated from its speed, not read from the references as summarize does
-    f = np.asarray(r.shaft_hz, float)
-    theta = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]))]) * (2 * np.pi / r.control_hz)
+    theta = angle_from_speed(r.shaft_hz, r.control_hz)
     shaft = [t for t in summary["tones"] if t["order"] is not None]
     orders = np.array([t["order"] for t in shaft])
     a_off = order_amplitudes(r.error[off], theta[off], orders, r.control_hz, with_floor=False)

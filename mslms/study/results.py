@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.atomic import atomic_path, write_json
+from ..testbed.change_metrics import RAISED_DB
 from .sweep import Point
 
 POINTS_DIR = "points"
@@ -137,7 +138,7 @@ def change_columns(s: dict, referenced: set | None = None) -> dict:
             for lab in referenced
             if lab in att
             for k, v in att[lab].items()
-            if v is not None and floor[lab][k] is not None and v < floor[lab][k] - 3.0
+            if v is not None and floor[lab][k] is not None and v < floor[lab][k] - RAISED_DB
         ]
         out["change_end_ref_worst_db"] = min(vals) if vals else None
         out["change_end_ref_raised"] = sum(item.rsplit(" ", 1)[0] in referenced for item in end["raised"])

@@ -53,10 +53,9 @@ def _amplitudes(r: SimResult, theta: np.ndarray, a: int, b: int, orders: np.ndar
     return order_amplitudes(np.asarray(r.error[a:b]), theta[a:b], orders, r.control_hz, with_floor=False)
 
 
-def _passive(r: SimResult, theta: np.ndarray, orders: np.ndarray, labels: list[str], k: int) -> np.ndarray:
-    """The control-off amplitudes (n_lines, L) of the plant as it was at sample ``k``."""
-    off = slice(r.n_off - r.n_off // 2, r.n_off)
-    base = _amplitudes(r, theta, off.start, off.stop, orders)
+def _passive(r: SimResult, base: np.ndarray, labels: list[str], k: int) -> np.ndarray:
+    """The control-off amplitudes (n_lines, L) of the plant as it was at sample ``k``: ``base`` (the run's own
+    control-off window's) until a change with a known passive level."""
     last = None
     for c in r.scene.changes:
         if round(c.at_s * r.control_hz) <= k and r.passive_after and c.name in r.passive_after:
@@ -67,9 +66,11 @@ def _passive(r: SimResult, theta: np.ndarray, orders: np.ndarray, labels: list[s
     return np.array([known[lab] if lab in known else base[i] for i, lab in enumerate(labels)])
 
 
-def tone_track(r: SimResult) -> dict | None:
+def tone_track(r: SimResult, theta: np.ndarray | None = None) -> dict | None:
     """The referenced lines' attenuation over the on window: ``time_s`` (window ends), ``labels`` and
-    ``attenuation_db`` (n_t, n_lines, L), each against the passive level of the plant of its time."""
+    ``attenuation_db`` (n_t, n_lines, L), each against the passive level of the plant of its time.
+    ``theta``: the run's shaft angle (:func:`~mslms.testbed.order_track.shaft_angle`, computed when not
+    given)."""
     lines = referenced_lines(r)
     if not lines or r.n_samples <= r.n_off:
         return None
@@ -78,18 +79,17 @@ def tone_track(r: SimResult) -> dict | None:
     rev = r.control_hz / r.scene.excitation.shaft_hz
     w, hop = max(2, round(WINDOW_REVS * rev)), max(1, round(HOP_REVS * rev))
     ends = list(range(r.n_off + w, r.n_samples + 1, hop))
-    theta = shaft_angle(r)
-    att = [
-        ratio_db(_passive(r, theta, orders, labels, b - 1), _amplitudes(r, theta, b - w, b, orders), 1e-12)
-        for b in ends
-    ]
+    theta = shaft_angle(r) if theta is None else theta
+    base = _amplitudes(r, theta, r.n_off - r.n_off // 2, r.n_off, orders)  # the run's own control-off window
+    att = [ratio_db(_passive(r, base, labels, b - 1), _amplitudes(r, theta, b - w, b, orders), 1e-12) for b in ends]
     return {"time_s": [b / r.control_hz for b in ends], "labels": labels, "attenuation_db": np.array(att)}
 
 
-def change_report(r: SimResult, track: dict | None) -> list[dict] | None:
+def change_report(r: SimResult, track: dict | None, theta: np.ndarray | None = None) -> list[dict] | None:
     """Per plant change: the referenced lines' attenuation just before it and ``SETTLE_AFTER_S`` after it
     (each against its own passive level), the worst loss, and when every referenced line was back to
-    ``RECOVERED_DB`` at every foot (and stayed there until the next change or the end)."""
+    ``RECOVERED_DB`` at every foot (and stayed there until the next change or the end); the last one also
+    every line at the end (``at_end``).  ``theta`` as for :func:`tone_track`."""
     fs = r.control_hz
     changes = [c for c in r.scene.changes if c.at_s * fs < r.n_samples]
     if not changes:
@@ -120,7 +120,7 @@ def change_report(r: SimResult, track: dict | None) -> list[dict] | None:
             entry["recovered_to_db"] = RECOVERED_DB
             entry["recovered_after_s"] = None if rec is None else round(float(times[rec] - c.at_s), 4)
         out.append(entry)
-    end = _lines_at_end(r, changes[-1])
+    end = _lines_at_end(r, changes[-1], shaft_angle(r) if theta is None else theta)
     if end is not None:
         out[-1]["at_end"] = end
     return out
@@ -131,7 +131,7 @@ def change_report(r: SimResult, track: dict | None) -> list[dict] | None:
 RAISED_DB = 3.0
 
 
-def _lines_at_end(r: SimResult, change) -> dict | None:
+def _lines_at_end(r: SimResult, change, theta: np.ndarray) -> dict | None:
     """Every line of the excitation at the end of the run against the passive level of the plant as the last
     change left it (both in the shaft-angle domain, the summary's steady window at the end, a window of the
     same length for the passive level): ``attenuation_db`` and ``floor_db`` per line and sensor, the
@@ -150,7 +150,6 @@ def _lines_at_end(r: SimResult, change) -> dict | None:
     if not lines:
         return None
     orders = np.array([o for _, o in lines])
-    theta = shaft_angle(r)
     a_on, floor_on = order_amplitudes(np.asarray(r.error[start:]), theta[start:], orders, fs)
     passive = np.array([known[lab] for lab, _ in lines])
     att, floor = ratio_db(passive, a_on, 1e-12), ratio_db(passive, floor_on, 1e-12)

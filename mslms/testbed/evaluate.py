@@ -54,13 +54,14 @@ def summarize(r: SimResult) -> dict:
     off, on = steady_windows(r)
     f_off, f_on = float(np.mean(r.shaft_hz[off])), float(np.mean(r.shaft_hz[on]))
     orders = line_orders(r)
+    theta = shaft_angle(r)  # once: every tone figure of the summary is taken against it
     tones = []
     if orders:
         o = np.array([x[1] for x in orders])
         a_off = tone_amplitudes(r.error[off], o * f_off, r.control_hz, fundamental_hz=f_off)
         a_on = tone_amplitudes(r.error[on], o * f_on, r.control_hz, fundamental_hz=f_on)
         single = ratio_db(a_off, a_on, 1e-12)
-        o_att, o_floor = order_domain(r, o, off, on, shaft_angle(r))
+        o_att, o_floor = order_domain(r, o, off, on, theta)
         for i, (label, order) in enumerate(orders):
             tones.append(_tone(label, round(order, 6), order * f_on, o_att[i], o_floor[i], single[i], r.error_names))
     tones += _accessory_tones(r, off, on)
@@ -94,7 +95,7 @@ def summarize(r: SimResult) -> dict:
         },
         "identification_fit_db": r.identification_fit_db,
         "faults": _faults(r),
-        "changes": change_report(r, tone_track(r)) if r.scene.changes else None,
+        "changes": change_report(r, tone_track(r, theta), theta) if r.scene.changes else None,
         "online_path": online_report(r),
         "sim": {
             "physics_hz": r.physics_hz,
