@@ -88,6 +88,9 @@ def main():
             ctrl = Testbed(sc, ident).with_controller(name).controller(plant.drive_limits)
             ctrl.warm_up()
         loop = loops[engine]
+        stacks = Testbed(sc).stacks(plant)
+        if stacks is not None:  # the piezo stacks between the drive and the actuators, at the physics rate
+            loop = ClosedLoop(plant, div, delay=scene.sensing.delay_samples, engine=engine, stacks=stacks)
 
         def run():
             plant.set_state(state)
@@ -116,6 +119,9 @@ def main():
     every_line = [("reference.shaft_orders", list(SIDEBANDS)), ("controller.mu", 0.002)]
     rows["compiled closed loop, 4x4 fxlms, 15 lines referenced"] = closed("compiled", "fxlms", every_line)
     rows["compiled closed loop, 4x4 fxlms, 15 lines, phasor"] = closed("compiled", "fxlms", every_line + phasor)
+    for kind in ("bouc-wen", "prandtl-ishlinskii"):  # every stack hysteretic, creeping, on a limited amplifier
+        stacks = [("actuators.hysteresis", kind), ("actuators.creep", 0.01), ("actuators.amplifier", "limited")]
+        rows[f"compiled closed loop, 4x4 fxlms, {kind} stacks"] = closed("compiled", "fxlms", stacks)
     rows["python closed loop, 4x4 fxlms"] = closed("python", "fxlms")
     for fn in rows.values():  # compile / warm every path before timing
         fn()

@@ -18,6 +18,7 @@ FORBIDDEN = {
     "mslms.metrics": HEAVY,
     "mslms.signals": HEAVY,
     "mslms.control": ("mujoco", "matplotlib", "viser"),
+    "mslms.piezo": ("mujoco", "matplotlib", "viser"),
     "mslms.paper": ("mujoco", "matplotlib", "viser"),
     "mslms.testbed.scene": ("mujoco", "matplotlib", "viser"),
     "mslms.testbed.identification_file": HEAVY,  # reading a run's identification back is NumPy only

@@ -26,7 +26,7 @@ COMMANDS = ("run", "compare", "transmissibility", "identify", "design", "view", 
 #: identifies the path, whichever controller runs, and takes none)
 NAMED = {"design": "mpsm-lms", "identify": None} | {c: "fxlms" for c in COMMANDS if c not in ("design", "identify")}
 #: keys whose test value is valid only with another key set too (the online identification's own rule)
-COMPANIONS = {"online_refit_weights": {"online_refit": True}}
+COMPANIONS = {"online_refit_weights": {"online_refit": True}, "online_normalise_step": {"online_refit": True}}
 
 
 class _Stop(Exception):

@@ -26,6 +26,7 @@ from .kernels.codes import DivergenceReason, FeedbackLaw, FeedforwardRule, Onlin
 from .online import OnlinePath, resized_fir
 from .paths import ARXModel, ControlPath
 from .sensor_health import gain_fault
+from .step_scaling import step_scales
 
 
 def pfield(
@@ -220,6 +221,11 @@ class Controller:
             if path is None:
                 raise ValueError(f"online path identification for {self.name!r} needs an initial path model (path=...)")
             self.path = ControlPath(fir=resized_fir(path.fir, self.online.taps))  # the exact ARX form no longer holds
+        if self.online.normalise_step and not (self.filtered and self.ff_rule != FeedforwardRule.NONE):
+            raise ValueError(
+                f"online.normalise_step for {self.name!r} needs a filtered-x feedforward rule (its step is what "
+                "it scales); set online_normalise_step = false"
+            )
         self._check_reference_filter()
         self._actuators: list[ActuatorHealth] = []  # one per actuator with online identification (_reset_online)
         if self.ff_rule != FeedforwardRule.NONE and not self.filtered and self.n_act != self.n_err:
@@ -418,7 +424,7 @@ class Controller:
         step = self.online.mu_min if self.online.scheme == "cleaned" else self.online.mu
         self.kernel.reset_online(self.path.fir, self.online.min_gain2, step)
         self._actuators = [ActuatorHealth() for _ in range(self.n_act)]
-        self._refits_judged = 0
+        self._refits_judged = self._refits_scaled = 0
         self._row_reference = self.kernel.view("sp").copy()
 
     @property
@@ -489,6 +495,32 @@ class Controller:
             return []
         self.kernel.isolate_sensor(found[0], SensorIsolation.GAIN)
         return [found]
+
+    def normalise_steps(self) -> np.ndarray | None:
+        """The feedforward step of each reference tied to the online model's gain at its frequency
+        (:mod:`.step_scaling`, ``online.normalise_step``), once per least-squares refit: the scale of each
+        reference (R,) set now, None when off, once diverged, or between refits.  Only the sensors and
+        actuators in service count in both models' gains (an isolated actuator's zeroed column is not a fall
+        of the path's gain)."""
+        if not self.online.normalise_step or self.diverged:
+            return None
+        k = self.kernel
+        refits = int(k.online_state()["refits"])
+        if refits <= self._refits_scaled:
+            return None
+        self._refits_scaled = refits
+        rows = np.array([not h["isolated"] for h in self.sensor_health()] or [True] * self.n_err)
+        cols = np.array([not h.isolated for h in self._actuators])
+        model, initial = k.view("sp")[rows][:, cols], self.path.fir[rows][:, cols]
+        scales, _ = step_scales(model, initial, k.view("rbuf"))
+        k.write({"qs": scales})
+        return scales
+
+    @property
+    def reference_step_scales(self) -> np.ndarray:
+        """Each reference's feedforward step over the controller's own (R,): 1 unless :meth:`normalise_steps`
+        rescaled it; empty without a feedforward rule."""
+        return self.kernel.view("qs").copy()
 
     def actuator_health(self) -> list[dict[str, Any]]:
         """Per actuator: ``isolated`` (now), ``level_db`` and ``gain`` (the latest column level and gain

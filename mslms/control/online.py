@@ -103,6 +103,10 @@ class OnlinePath:
         With ``refit``: then also solve the feedforward weights of a filtered-x controller on the same record
         (one least-squares step through the refit model towards cancelling the tones the record holds),
         instead of leaving the controller to converge from where it stood.
+    normalise_step : bool
+        With ``refit``: at each refit, scale each reference's feedforward step by the initial model's squared
+        gain at the reference's frequency over the refit model's (:mod:`mslms.control.step_scaling`), so that
+        the step keeps its margin to the stability bound as the plant's gain at the lines moves.
     refit_work : int
         With ``refit``: the solve's work per control tick, in multiply-adds.  A real controller solves beside
         its sample loop and swaps the model in when it is ready; so does the kernel, spreading the solve over
@@ -134,6 +138,7 @@ class OnlinePath:
     identify_samples: int = 10000
     refit: bool = False
     refit_weights: bool = False
+    normalise_step: bool = False
     refit_work: int = 0
     seed: int = 0
 
@@ -164,6 +169,13 @@ class OnlinePath:
             raise ValueError(f"online.refit_weights must be true or false, got {self.refit_weights!r}")
         if self.refit_weights and not self.refit:
             raise ValueError(f"online.refit_weights must be false without refit = true, got {self.refit_weights!r}")
+        if not isinstance(self.normalise_step, bool):
+            raise ValueError(f"online.normalise_step must be true or false, got {self.normalise_step!r}")
+        if self.normalise_step and not self.refit:
+            raise ValueError(
+                f"online.normalise_step must be false without refit = true (it acts at each refit), "
+                f"got {self.normalise_step!r}"
+            )
         if self.refit and self.scheme == "eriksson":
             raise ValueError(
                 f"online.refit must be false with online_path 'eriksson' (it refits 'cleaned'), got {self.refit!r}"

@@ -113,6 +113,10 @@ class MujocoPlant:
         lim = m.actuator_ctrlrange[act_ids]
         limited = m.actuator_ctrllimited[act_ids].astype(bool)
         self.drive_limits = (float(lim[:, 0].max()), float(lim[:, 1].min())) if limited.all() else None
+        # each actuator's range (V) and its amplifier's first-order time constant (s; 0: no filter dynamics)
+        self.actuator_ranges = np.where(limited[:, None], lim, [[-np.inf, np.inf]])
+        filt = np.isin(m.actuator_dyntype[act_ids], [mujoco.mjtDyn.mjDYN_FILTER, mujoco.mjtDyn.mjDYN_FILTEREXACT])
+        self.actuator_poles_s = np.where(filt, m.actuator_dynprm[act_ids, 0], 0.0)
         self.dt = float(m.opt.timestep)
         self._err_rest = np.zeros(len(self.error_names))
         self._mon_rest = np.zeros(len(self.monitor_names))

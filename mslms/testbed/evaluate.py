@@ -11,11 +11,13 @@ speed, smeared under drift and run-up.
 from __future__ import annotations
 
 from dataclasses import asdict
+from typing import Any
 
 import numpy as np
 
 from ..core.arrays import max_value, tail_rows
-from ..metrics import broadband_attenuation_db, convergence_time_s, effort, tone_amplitudes
+from ..metrics import broadband_attenuation_db, convergence_time_s, effort, electrical, tone_amplitudes
+from ..metrics.orders import order_amplitudes
 from ..metrics.tones import ratio_db
 from .change_metrics import change_report, online_report, tone_track
 from .order_track import fixed_line_domain, order_domain, shaft_angle
@@ -92,7 +94,9 @@ def summarize(r: SimResult) -> dict:
             "rms_v": finite_or_none(eff["rms_v"]),
             "peak_v": finite_or_none(eff["peak_v"]),
             "saturated_fraction": finite_or_none(eff["saturated_fraction"]),
+            "electrical": _electrical(r),
         },
+        "actuators": _actuators(r, off, on, theta),
         "identification_fit_db": r.identification_fit_db,
         "faults": _faults(r),
         "changes": change_report(r, tone_track(r, theta), theta) if r.scene.changes else None,
@@ -105,6 +109,68 @@ def summarize(r: SimResult) -> dict:
             "realtime_factor": round(sim_s / r.loop_wall_s, 3),
         },
     }
+
+
+def _actuators(r, off: slice, on: slice, theta) -> dict[str, Any] | None:
+    """The stacks' model, the compensator and the lines the stacks make themselves, None when the scene
+    leaves the drive as it is.
+
+    A hysteretic stack driven at the mesh harmonics makes harmonics and intermodulation products of them: on
+    the mesh orders the excitation has (indistinguishable there from the mesh's own) and on those it has not
+    (``made_lines``: k x teeth for k above the excitation's harmonics, under the control-rate Nyquist
+    frequency), where everything the record holds is the stacks' doing.  Each: its amplitude at each sensor
+    with control on (the record's units), the window's floor, and the level against the control-off 1xGM
+    at that sensor, dB."""
+    a = r.scene.actuators
+    if not a.settings().active and r.compensation is None:
+        return None
+    x = r.scene.excitation
+    n_harm = len(x.harmonic_amplitudes_n)
+    top = max_value(r.shaft_hz) * x.teeth
+    ks = [k for k in range(n_harm + 1, 64) if k * top < 0.5 * r.control_hz]
+    made = []
+    if ks:
+        orders = np.array([float(k * x.teeth) for k in ks])
+        amp_on, floor_on = order_amplitudes(r.error[on], theta[on], orders, r.control_hz)
+        ref = order_amplitudes(r.error[off], theta[off], np.array([float(x.teeth)]), r.control_hz, with_floor=False)
+        for i, k in enumerate(ks):
+            made.append(
+                {
+                    "label": f"{k}xGM",
+                    "freq_hz": round(k * x.teeth * x.shaft_hz, 6),
+                    "amplitude": {n: finite_or_none(v) for n, v in zip(r.error_names, amp_on[i], strict=True)},
+                    "floor": {n: finite_or_none(v) for n, v in zip(r.error_names, floor_on[i], strict=True)},
+                    "re_passive_1xgm_db": {
+                        n: finite_or_none(20 * np.log10(max(v, 1e-300) / max(ref0, 1e-300)))
+                        for n, v, ref0 in zip(r.error_names, amp_on[i], ref[0], strict=True)
+                    },
+                }
+            )
+    return {"model": asdict(a), "compensation": r.compensation, "made_lines": made}
+
+
+def _electrical(r) -> dict[str, Any] | None:
+    """The stacks' electrical effort over the on window (:mod:`mslms.metrics.electrical`): from the loop's
+    stack record with a stack model, else from the commanded drive through an ideal amplifier."""
+    act = r.scene.actuators
+    st = act.settings()
+    M = len(r.actuator_names)
+    if r.stack.shape[0]:
+        el = electrical.from_record(r.stack, M, r.n_off, limited=act.amplifier == "limited")
+    elif r.actuator_poles_s is None:  # a result saved before the amplifiers were kept in it
+        return None
+    else:
+        div = r.scene.sim.control_divider
+        ranges = np.nan_to_num(np.asarray(r.actuator_ranges_v, float), posinf=1e300, neginf=-1e300)
+        el = electrical.from_drive(
+            r.drive, div, 1.0 / r.physics_hz, r.actuator_poles_s, ranges, st.capacitance_uf * 1e-6, r.n_off
+        )
+    out: dict[str, Any] = {"capacitance_uf": st.capacitance_uf}
+    for k, v in el.items():
+        out[k] = None if v is None else (finite_or_none(v) if np.ndim(v) == 0 else [finite_or_none(x) for x in v])
+    if act.amplifier == "limited":
+        out["current_limit_a"], out["slew_limit_v_per_us"] = act.current_limit_a, act.slew_limit_v_per_us
+    return out
 
 
 def _accessory_tones(r: SimResult, off: slice, on: slice) -> list[dict]:
@@ -213,6 +279,43 @@ def tone_table(summary: dict) -> str:
     eff = summary["effort"]
     if eff:
         lines.append(f"effort: rms {eff['rms_v']} V, peak {eff['peak_v']} V, saturated {eff['saturated_fraction']}")
+        act = summary.get("actuators")
+        if act:
+            m, comp = act["model"], act["compensation"]
+            what = m["hysteresis"] if m["hysteresis"] == "none" else f"{m['hysteresis']} {m['width']:g} wide"
+            lines.append(
+                f"stacks: hysteresis {what}, creep {m['creep']:g}/decade, amplifier {m['amplifier']}"
+                + (
+                    ""
+                    if comp is None
+                    else f"; inverse-PI compensation (fitted loop {comp['fitted_width']:.3g} wide, residual "
+                    f"{100 * comp['compensated_residual']:.2g} % of the stroke against "
+                    f"{100 * comp['uncompensated_residual']:.2g} % without)"
+                )
+            )
+            made = act.get("made_lines") or []
+            if made and m["hysteresis"] != "none":
+                worst = [
+                    (d["label"], d["freq_hz"], max(v for v in d["re_passive_1xgm_db"].values() if v is not None))
+                    for d in made
+                ]
+                lines.append(
+                    "lines the stacks make (no mesh line there): "
+                    + ", ".join(f"{lab} ({f:.0f} Hz) {db:+.1f} dB" for lab, f, db in worst)
+                    + " re control-off 1xGM, worst sensor"
+                )
+        el = eff.get("electrical")
+        if el:
+            at = (
+                ""
+                if el["limited_fraction"] is None
+                else f", at the amplifier's limit {max(el['limited_fraction']):.3g}"
+            )
+            lines.append(
+                f"electrical: current rms {max(el['current_rms_a']):.3g} A, peak {max(el['current_peak_a']):.3g} A "
+                f"(worst stack, {el['capacitance_uf']:g} uF), reactive power {el['reactive_power_total_va']:.3g} VA "
+                f"in all{at}"
+            )
     lines.append(
         f"convergence time: {summary['convergence_time_s']} s;  real-time factor {summary['sim']['realtime_factor']}"
     )
@@ -240,7 +343,9 @@ def tone_table(summary: dict) -> str:
             "below the error)"
         )
         for rf in op.get("refits", []):
-            lines.append(f"  least-squares refit by {rf['by_s']:.3g} s on {rf['samples']} samples")
+            scaled = rf.get("step_scale_db")
+            steps = f"; reference steps {min(scaled):+.1f} to {max(scaled):+.1f} dB" if scaled else ""
+            lines.append(f"  least-squares refit by {rf['by_s']:.3g} s on {rf['samples']} samples{steps}")
     faults = summary.get("faults")
     if faults:
         for f in faults["injected"]:

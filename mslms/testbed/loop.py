@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..piezo.hysteresis import pi_sample
+from ..piezo.stack import N_REC, StackModel, finish_tick_py, stack_tick
 from ..plant import MujocoPlant
 from .faults import LoopFaults, actuator_value_py, sensor_faults_py
 from .scene import ENGINES
@@ -43,6 +45,8 @@ class LoopRecord:
     monitor: np.ndarray  # (n // record_divider, P)
     weights: np.ndarray  # (n_w, n_weights) flattened controller weights after the ticks in weight_index
     weight_index: np.ndarray  # (n_w,) global tick of each weight snapshot
+    # (n, M, N_REC) the piezo stacks per tick (mslms.piezo.stack.REC_NAMES), (0, M, N_REC) without a stack model
+    stack: np.ndarray
 
 
 class ClosedLoop:
@@ -64,6 +68,9 @@ class ClosedLoop:
         Seeds the sensor noise.
     faults : LoopFaults, optional
         Sensor and actuator faults (:mod:`.faults`), at global ticks (counted from :meth:`reset`).
+    stacks : StackModel, optional
+        The piezo stacks and their amplifier between the drive and the actuators (:mod:`mslms.piezo.stack`),
+        applied at every physics step; None: the drive goes to the actuators as it is.
     engine : {"compiled", "python"}
         ``compiled`` (the default) runs the ticks in :mod:`~mslms.testbed.loop_kernel` (``mj_step`` from
         numba, the GIL released); ``python`` is the reference loop it is tested against bit for bit.  A
@@ -80,6 +87,8 @@ class ClosedLoop:
         seed: int = 0,
         engine: str = "compiled",
         faults: LoopFaults | None = None,
+        stacks: StackModel | None = None,
+        compensator: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
@@ -92,6 +101,13 @@ class ClosedLoop:
         self._aa = 1.0 - np.exp(-2.0 * np.pi * antialias_hz * plant.dt) if antialias_hz > 0 else 0.0
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
         self.faults = faults if faults is not None else LoopFaults()
+        if stacks is not None and stacks.n_act != plant.n_act:
+            raise ValueError(f"stacks model {stacks.n_act} actuators, the plant has {plant.n_act}")
+        self.stacks = stacks
+        # the inverse PI operator in the drive path: thresholds, weights, and a play state per actuator
+        thr, wgt = compensator if compensator is not None else (np.zeros(0), np.zeros(0))
+        self._comp = (np.ascontiguousarray(thr, float), np.ascontiguousarray(wgt, float))
+        self._comp_play = np.zeros((plant.n_act, self._comp[0].size))
         self._fault_rng = np.random.default_rng(np.random.SeedSequence([seed, 13]))  # noise-burst faults
         self.reset()
 
@@ -99,6 +115,11 @@ class ClosedLoop:
     def ticks(self) -> int:
         """Ticks run since :meth:`reset` (the clock of the injected faults)."""
         return self._tick
+
+    @property
+    def compensated(self) -> bool:
+        """Whether a hysteresis compensator sits in the drive path."""
+        return self._comp[0].size > 0
 
     @property
     def control_hz(self) -> float:
@@ -133,6 +154,9 @@ class ClosedLoop:
         self._e = np.empty(self.plant.n_err)
         self._tick = 0
         self.faults.reset()
+        if self.stacks is not None:
+            self.stacks.reset()
+        self._comp_play[:] = 0.0
         ch = self.plant.channels
         self._idx = tuple(_as_index(ix) for ix in (ch.actuators, ch.excitation, ch.error, ch.monitor))
         self.refresh_model()
@@ -200,9 +224,10 @@ class ClosedLoop:
         W = np.empty((n_w, size))
         noise = self._rng.standard_normal((n, p.n_err)) * self.noise_rms if self.noise_rms > 0 else None
         fnoise = self._fault_rng.standard_normal((n, p.n_err)) if self.faults.has_noise else np.zeros((0, p.n_err))
-        return drives, first, P, W, noise, fnoise
+        SR = np.zeros((n if self.stacks is not None else 0, p.n_act, N_REC))
+        return drives, first, P, W, noise, fnoise, SR
 
-    def _finish(self, n, drives, E, P, W, t0, weights_every, weights_origin) -> LoopRecord:
+    def _finish(self, n, drives, E, P, W, SR, t0, weights_every, weights_origin) -> LoopRecord:
         ch = self.plant.channels
         if ch.monitor_rest.size:
             P -= ch.monitor_rest
@@ -214,7 +239,13 @@ class ClosedLoop:
             lead = _first_snapshot(t0, weights_every, weights_origin)
             w_index = t0 + lead + weights_every * np.arange(W.shape[0], dtype=np.int64)
         return LoopRecord(
-            error=E, drive=drives[:n], computed=drives[D + 1 :], monitor=P, weights=W, weight_index=w_index
+            error=E,
+            drive=drives[:n],
+            computed=drives[D + 1 :],
+            monitor=P,
+            weights=W,
+            weight_index=w_index,
+            stack=SR,
         )
 
     def _run_compiled(self, n, excitation, reference, controller, probe, record_divider, on_block, w_every, w_origin):
@@ -223,7 +254,7 @@ class ClosedLoop:
         p = self.plant
         ch = p.channels
         t0 = self._tick
-        drives, first, P, W, noise, fnoise = self._buffers(n, record_divider, w_every, w_origin, controller)
+        drives, first, P, W, noise, fnoise, SR = self._buffers(n, record_divider, w_every, w_origin, controller)
         L, M = p.n_err, p.n_act
         E = np.empty((n, L))
         lf = self.faults
@@ -274,11 +305,22 @@ class ClosedLoop:
             lf.af,
             lf.av,
             lf.ahold,
+            *self._stack_arrays(M),
+            SR,
+            *self._comp,
+            self._comp_play,
         )
         assert nw == W.shape[0]
         if on_block is not None:
             on_block(n)
-        return self._finish(n, drives, E, P, W, t0, w_every, w_origin)
+        return self._finish(n, drives, E, P, W, SR, t0, w_every, w_origin)
+
+    def _stack_arrays(self, M: int) -> tuple[np.ndarray, ...]:
+        """The stacks' arrays for the compiled loop (parameters with no rows: none), and a drive scratch."""
+        st = self.stacks
+        if st is None:
+            return _NO_STACK
+        return st.par, st.state, st.plays, st.thresholds, st.weights, np.zeros(M)
 
     def _addresses(self) -> np.ndarray:
         from .loop_kernel import mj_step_address
@@ -309,11 +351,10 @@ class ClosedLoop:
         div, D = self.divider, self.delay
         L, M = p.n_err, p.n_act
         t0 = self._tick
-        drives, first, P, W, noise, fnoise = self._buffers(n, record_divider, w_every, w_origin, controller)
+        drives, first, P, W, noise, fnoise, SR = self._buffers(n, record_divider, w_every, w_origin, controller)
         E = np.empty((n, L))
         lf = self.faults
         sensor_faulty, act_faulty = lf.sf.shape[0] > 0, lf.af.shape[0] > 0
-        act_idx = self._idx[0]
         aa, filt = self._aa, self._filtered
         tmp = np.empty(L)
         if excitation is not None and excitation.shape[1] == 1:
@@ -327,14 +368,30 @@ class ClosedLoop:
         subtract = np.subtract
         j = 0
         nw = 0
+        st = self.stacks
+        vcmd, yv = np.zeros(M), np.zeros(M)
+        (cthr, cwgt), cplay = self._comp, self._comp_play
+        comp = cthr.size > 0
         for k in range(n):
             tick = t0 + k
             if act_faulty:
                 for a in range(M):
-                    ctrl[act_idx[a]] = actuator_value_py(lf, tick, a, drives[k, a])
+                    vcmd[a] = actuator_value_py(lf, tick, a, drives[k, a])
             else:
-                ctrl[act] = drives[k]
-            if excitation is not None:
+                vcmd[:] = drives[k]
+            if st is not None:  # the stacks at the physics rate (the compiled sub-step, the same bits)
+                for sub in range(div):
+                    stack_tick(st.par, st.state, st.plays, st.thresholds, st.weights, vcmd, yv, SR[k], sub == 0)
+                    ctrl[act] = yv
+                    if excitation is not None:
+                        ctrl[exc] = excitation[j]
+                        j += 1
+                    step(m, d)
+                    if aa:
+                        _lowpass(filt, tmp, sd[err], rest, aa)
+                finish_tick_py(SR[k], div)
+            elif excitation is not None:
+                ctrl[act] = vcmd
                 for _ in range(div):
                     ctrl[exc] = excitation[j]
                     step(m, d)
@@ -342,10 +399,12 @@ class ClosedLoop:
                     if aa:
                         _lowpass(filt, tmp, sd[err], rest, aa)
             elif aa:
+                ctrl[act] = vcmd
                 for _ in range(div):
                     step(m, d)
                     _lowpass(filt, tmp, sd[err], rest, aa)
             else:
+                ctrl[act] = vcmd
                 step(m, d, nstep=div)
             if aa:
                 e[:] = filt
@@ -364,6 +423,10 @@ class ClosedLoop:
                 drives[k + D + 1] = probe[k]
             else:
                 drives[k + D + 1] = zeros
+            if comp:  # the compensator between the controller and the amplifier
+                row = drives[k + D + 1]
+                for a in range(M):
+                    row[a] = pi_sample(cthr, cwgt, cplay[a], row[a])
             if (t0 + k) % record_divider == 0:
                 P[(k - first) // record_divider] = sd[mon]
             if nw < W.shape[0] and (t0 + k - w_origin + 1) % w_every == 0:
@@ -373,7 +436,7 @@ class ClosedLoop:
                 on_block(1024)
         if on_block is not None:
             on_block(n % 1024)
-        return self._finish(n, drives, E, P, W, t0, w_every, w_origin)
+        return self._finish(n, drives, E, P, W, SR, t0, w_every, w_origin)
 
 
 def _first_snapshot(t0: int, every: int, origin: int) -> int:
@@ -391,3 +454,4 @@ def _as_index(ix) -> np.ndarray:
 _EMPTY1 = np.zeros(0)
 _EMPTY2 = np.zeros((0, 1))
 _EMPTY_IB = np.zeros(0, dtype=np.int64)
+_NO_STACK = (np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(1))

@@ -26,12 +26,14 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from ..control import kernels as K
+from ..piezo.hysteresis import pi_step
+from ..piezo.stack import accumulate, finish_tick, stack_substep
 from .fault_kinds import A_DEAD, A_GAIN, A_SIGN, A_STUCK, S_DROPOUT, S_GAIN, S_NAN, S_NOISE, S_STUCK
 
 # numba's cache of :func:`run_ticks` is keyed on this file only, not on the controller kernels it compiles in:
 # the digest of the kernel package (mslms.control.kernels.digest) is written here so that a change there
 # changes this file too (tests/test_compiled_loop.py fails until it is updated), and no stale loop is loaded
-KERNELS_DIGEST = "2ccb267f5e50aac8"
+KERNELS_DIGEST = "39056b6b614a6cd5"
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
 
@@ -154,6 +156,16 @@ def run_ticks(
     af,
     av,
     ahold,
+    spar,
+    sst,
+    splay,
+    sthr,
+    swgt,
+    vcmd,
+    SR,
+    cthr,
+    cwgt,
+    cplay,
 ):
     """Run ``E.shape[0]`` control ticks.
 
@@ -197,6 +209,15 @@ def run_ticks(
     af, av, ahold : ndarray
         Actuator faults (see :func:`actuator_value`): applied to the drive the stacks receive; ``drives``
         keeps what the controller commanded.
+    spar, sst, splay, sthr, swgt, vcmd, SR : ndarray
+        The piezo stacks (:mod:`mslms.piezo.stack`): parameters (M, N_PAR) (no rows: the drive goes to the
+        actuators as it is), state, play states, PI thresholds and weights, scratch for the tick's drive
+        (M,) and the record of each tick (n, M, N_REC), written; with stacks the effective voltage is
+        written at every physics step.
+    cthr, cwgt, cplay : ndarray
+        Hysteresis compensation (:mod:`mslms.piezo.compensation`): the inverse PI operator's thresholds and
+        weights and each actuator's play states (M, n) (no thresholds: none), applied to every drive computed
+        (the controller's or the probe's) before it enters the delay line.
 
     Returns
     -------
@@ -210,17 +231,24 @@ def run_ticks(
     has_exc = excitation.shape[0] > 0
     has_noise = noise.shape[0] > 0
     has_af = af.shape[0] > 0
+    has_stack = spar.shape[0] > 0
     j = 0
     nw = 0
     for k in range(n):
         tick = t0 + k
-        if has_af:
-            for m in range(M):
-                ctrl[act[m]] = actuator_value(af, av, ahold, tick, m, drives[k, m])
-        else:
-            for m in range(M):
-                ctrl[act[m]] = drives[k, m]
+        for m in range(M):
+            v = actuator_value(af, av, ahold, tick, m, drives[k, m]) if has_af else drives[k, m]
+            if has_stack:
+                vcmd[m] = v
+            else:
+                ctrl[act[m]] = v
         for sub in range(div):
+            if has_stack:  # the amplifier, the hysteresis and the creep at the physics rate
+                rec = SR[k]
+                for m in range(M):
+                    y, cur, lim = stack_substep(spar, sst, splay, sthr, swgt, m, vcmd[m])
+                    ctrl[act[m]] = y
+                    accumulate(rec, m, sst, cur, lim, sub == 0)
             if has_exc:
                 for c in range(C):
                     ctrl[exc[c]] = excitation[j, c]
@@ -230,6 +258,8 @@ def run_ticks(
             if aa != 0.0:
                 for l in range(L):
                     filt[l] += ((sd[err[l]] - rest[l]) - filt[l]) * aa
+        if has_stack:
+            finish_tick(SR[k], div)
         if aa != 0.0:
             for l in range(L):
                 e[l] = filt[l]
@@ -252,6 +282,9 @@ def run_ticks(
         else:
             for m in range(M):
                 out[m] = 0.0
+        if cthr.shape[0] > 0:
+            for m in range(M):
+                out[m] = pi_step(cthr, cwgt, cplay[m], out[m])
         if tick % record_divider == 0:
             row = (k - first) // record_divider
             for i in range(mon.shape[0]):

@@ -40,7 +40,8 @@ class OnlineTrack:
         self.status: list[dict] = []
         self.shaft_hz: list[float] = []
         self.refreshes: list[tuple[int, str]] = []
-        self.refits: list[tuple[int, int]] = []  # (tick of the snapshot that saw it, samples in its record)
+        # (tick of the snapshot that saw it, samples in its record, each reference's step scale after it)
+        self.refits: list[tuple[int, int, np.ndarray]] = []
         self.actuator_events: list[tuple[int, int, str]] = []  # (tick, actuator, "isolate" | "restore")
         self.gains: list[list[float]] = []
 
@@ -63,7 +64,7 @@ class OnlineTrack:
         status = self.ctrl.online_status()
         done = self.status[-1]["refits"] if self.status else 0
         if status["refits"] > done:
-            self.refits.append((tick, status["refit_samples"]))
+            self.refits.append((tick, status["refit_samples"], self.ctrl.reference_step_scales))
         self.status.append(status)
         self.shaft_hz.append(float(shaft_hz))
 
@@ -122,13 +123,20 @@ class OnlineTrack:
             ],
             "true_paths": [{"from_s": round(t / fs, 6), "identified_on": what} for t, what, _ in true_paths],
             # least-squares refits (online_refit), by the snapshot that first saw each (within 50 ms of it)
-            "refits": [{"by_s": round(t / fs, 6), "samples": k} for t, k in self.refits],
+            # with online_normalise_step, each reference's feedforward step scale after the refit, dB (power)
+            "refits": [self._refit_entry(t / fs, k, q) for t, k, q in self.refits],
             "refreshes": {
                 "accepted": len(accepted),
                 "rejected": len(rejected),
                 "last_rejection": None if not rejected else f"{rejected[-1][0] / fs:.3f} s: {rejected[-1][1]}",
             },
         }
+
+    def _refit_entry(self, t_s: float, samples: int, scales: np.ndarray) -> dict:
+        entry = {"by_s": round(t_s, 6), "samples": samples}
+        if self.ctrl.online.normalise_step:
+            entry["step_scale_db"] = [_r(x, 2) for x in 10.0 * np.log10(scales)]
+        return entry
 
 
 def _rounded(a: np.ndarray, digits: int) -> list:

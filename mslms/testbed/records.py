@@ -18,11 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from ..core.arrays import NpyWriter
+from ..piezo.stack import N_REC
 from ..plant import MujocoPlant
 from .loop import LoopRecord
 
 IN_MEMORY_BYTES = 64 * 2**20  # records up to this size stay in memory; longer runs stream them to disk
-_NAMES = ("error", "drive", "monitor", "reference", "excitation_n", "shaft_hz", "weights", "weight_index")
+_NAMES = ("error", "drive", "monitor", "reference", "excitation_n", "shaft_hz", "weights", "weight_index", "stack")
 
 
 class _Scratch:
@@ -51,6 +52,8 @@ class RunRecords:
         Ticks with control on, and ticks between weight snapshots.
     in_memory_bytes : int, optional
         The size up to which the records stay in memory (default ``IN_MEMORY_BYTES``).
+    stacks : bool
+        Keep the piezo stacks' record (``stack``: (n, M, N_REC) flattened to (n, M N_REC)); else no rows.
     """
 
     def __init__(
@@ -63,6 +66,7 @@ class RunRecords:
         n_on: int,
         every: int,
         in_memory_bytes: int | None = None,
+        stacks: bool = False,
     ):
         in_memory_bytes = IN_MEMORY_BYTES if in_memory_bytes is None else in_memory_bytes
         n_w = -(-n_on // every) if ctrl is not None else 0
@@ -75,6 +79,7 @@ class RunRecords:
             "shaft_hz": (n,),
             "weights": (n_w, np.size(ctrl.weights) if ctrl is not None else 0),
             "weight_index": (n_w,),
+            "stack": (n if stacks else 0, plant.n_act * N_REC),
         }
         dtypes = {k: np.int64 if k == "weight_index" else np.float64 for k in _NAMES}
         size = sum(8 * int(np.prod(s)) for s in self.shapes.values())
@@ -109,6 +114,8 @@ class RunRecords:
         self._put("reference", k0, reference)
         self._put("excitation_n", k0, excitation_n)
         self._put("shaft_hz", k0, shaft_hz)
+        if self.shapes["stack"][0]:
+            self._put("stack", k0, seg.stack.reshape(m, -1))
         self.add_weights(seg.weights, seg.weight_index)
         if self.on_disk and self._off_error is not None:
             a, b, rows = self._off_error

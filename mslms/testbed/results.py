@@ -15,7 +15,8 @@ from ..core.arrays import write_npz
 from ..core.atomic import atomic_path, write_json
 from .scene import Scene, SceneError, scene_from_mapping
 
-_ARRAYS = ("error", "drive", "monitor", "reference", "excitation_n", "shaft_hz", "weights", "weight_index")
+_ARRAYS = ("error", "drive", "monitor", "reference", "excitation_n", "shaft_hz", "weights", "weight_index", "stack")
+_OPTIONAL = ("stack",)  # not in the results of earlier versions (read as no rows)
 
 
 @dataclass
@@ -74,6 +75,13 @@ class SimResult:
     identification_fit_db: dict | None
     wall_s: float
     loop_wall_s: float
+    # each actuator's amplifier time constant, s, and drive range, V (the electrical effort's ideal amplifier)
+    actuator_poles_s: list | None = None
+    actuator_ranges_v: list | None = None
+    # the hysteresis compensator's identification (mslms.piezo.compensation.Compensator.report), None without one
+    compensation: dict | None = None
+    # (n, M N_REC) the piezo stacks per tick (mslms.piezo.stack.REC_NAMES), no rows without a stack model
+    stack: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     sensor_health: list = field(default_factory=list)  # per error sensor, what the controller did (faults)
     actuator_health: list = field(default_factory=list)  # per actuator, what the supervisor did (online only)
     online: dict | None = None  # online path identification over time (mslms.testbed.online_track)
@@ -134,11 +142,11 @@ class SimResult:
             raise FileNotFoundError(f"{p}: no such result file (expected a folder written by `mslms run`)")
         try:
             with np.load(p, allow_pickle=False) as z:
-                missing = [k for k in ("meta", *_ARRAYS) if k not in z.files]
+                missing = [k for k in ("meta", *_ARRAYS) if k not in z.files and k not in _OPTIONAL]
                 if missing:
                     raise ResultError(f"{p}: not a result of `mslms run` (no {', '.join(missing)} in it)")
                 meta = json.loads(str(z["meta"]))
-                arrays = {k: z[k] for k in _ARRAYS}
+                arrays = {k: z[k] for k in _ARRAYS if k in z.files}
         except ResultError:
             raise
         except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, json.JSONDecodeError) as exc:

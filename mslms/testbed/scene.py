@@ -23,6 +23,8 @@ import numpy as np
 
 from ..control.lms import REFERENCE_FILTERS
 from ..control.online import SCHEMES, OnlinePath
+from ..piezo.hysteresis import HYSTERESIS, max_width
+from ..piezo.stack import AMPLIFIERS, COMPENSATIONS, StackSettings
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, mesh_orders
 from .fault_kinds import ACTUATOR_FAULTS, SENSOR_FAULTS
 from .resources import find_model, find_scene, shipped_scenes
@@ -208,6 +210,9 @@ class ControllerSection:
     online_model_floor_db: float = -13.0
     online_refit: bool = False
     online_refit_weights: bool = False
+    # at each refit, each reference's feedforward step follows the refit model's gain at its frequency
+    # (mslms.control.step_scaling): the step keeps its margin to the bound as the plant moves
+    online_normalise_step: bool = False
     # the refit's work per control tick (multiply-adds): the solve runs beside the loop, as on a real controller,
     # and its model takes effect at the tick the work ends (0: at once, the loop stalls for the solve)
     online_refit_work: int = 500_000
@@ -215,6 +220,10 @@ class ControllerSection:
     # with online identification, a controller the watchdog stopped starts again (re-identifying the path as
     # it goes) at most this many times in a run (0: the stop is final, as it is without online identification)
     restarts: int = 2
+    # hysteresis compensation in the drive path (mslms.piezo.compensation): "none", or "inverse": the inverse of
+    # a Prandtl-Ishlinskii model fitted to a quasi-static sweep of the scene's stacks, between the controller
+    # and the amplifier
+    compensation: str = "none"
     params: dict = field(default_factory=dict)
     # per-controller parameters for `compare` and `--controller`: [controller.tuning.mpsm-lms] lam = 1000.0
     tuning: dict = field(default_factory=dict)
@@ -224,6 +233,7 @@ class ControllerSection:
         "structure": STRUCTURES,
         "online_path": SCHEMES,
         "reference_filter": REFERENCE_FILTERS,
+        "compensation": COMPENSATIONS,
     }
 
     def check(self, err):
@@ -231,6 +241,8 @@ class ControllerSection:
             err("structure", self.structure, " or ".join(STRUCTURES))
         if self.limit_v < 0:
             err("limit_v", self.limit_v, ">= 0 (0 = the model's ctrlrange)")
+        if self.compensation not in COMPENSATIONS:
+            err("compensation", self.compensation, " or ".join(map(repr, COMPENSATIONS)))
         if self.restarts < 0:
             err("restarts", self.restarts, "an integer >= 0 (0: a divergence stops the controller for good)")
         if self.online_path not in SCHEMES:
@@ -327,6 +339,64 @@ class TransmissibilitySection:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ActuatorsSection:
+    """The piezo stacks between the drive and the force (:mod:`mslms.piezo.stack`); the defaults leave the
+    drive as it is (a linear stack on an ideal amplifier: every result as without the section)."""
+
+    hysteresis: str = "none"  # none | bouc-wen | prandtl-ishlinskii
+    width: float = 0.12  # the major loop's widest gap between its branches, a fraction of the full stroke
+    shape: float = 1.0  # PI: the weights' decay over the thresholds (0 even); Bouc-Wen: beta x Vmax (> 0)
+    operators: int = 16  # Prandtl-Ishlinskii play operators
+    creep: float = 0.0  # stroke added per decade of time after a step (four lags, 0.01-10 s), a fraction
+    capacitance_uf: float = 3.0  # each stack's capacitance, uF (its current: C dV/dt)
+    amplifier: str = "ideal"  # ideal | limited (the current and slew limits below act)
+    current_limit_a: float = 2.0  # the amplifier's peak current per stack, A (|dV/dt| <= I / C)
+    slew_limit_v_per_us: float = 10.0  # the amplifier's slew limit, V/us
+
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"hysteresis": HYSTERESIS, "amplifier": AMPLIFIERS}
+
+    def check(self, err):
+        if self.hysteresis not in HYSTERESIS:
+            err("hysteresis", self.hysteresis, " or ".join(map(repr, HYSTERESIS)))
+        if self.amplifier not in AMPLIFIERS:
+            err("amplifier", self.amplifier, " or ".join(map(repr, AMPLIFIERS)))
+        if not 2 <= self.operators <= 256:
+            err("operators", self.operators, "an integer in [2, 256]")
+        if self.hysteresis == "bouc-wen" and not 0 < self.shape <= 20:
+            err("shape", self.shape, "in (0, 20] for a Bouc-Wen stack (beta x Vmax)")
+        if self.hysteresis != "bouc-wen" and not 0 <= self.shape <= 20:
+            err("shape", self.shape, "in [0, 20]")
+        if not 0 <= self.width < 1:
+            err("width", self.width, "a fraction of the stroke in [0, 1)")
+        if self.hysteresis != "none":
+            top = max_width(self.hysteresis, self.shape, self.operators)
+            if not self.width < top:
+                err("width", self.width, f"< {top:.4g} for a {self.hysteresis} stack of shape {self.shape:g}")
+        if not 0 <= self.creep < 0.1:
+            err("creep", self.creep, "a fraction per decade in [0, 0.1)")
+        if not self.capacitance_uf > 0:
+            err("capacitance_uf", self.capacitance_uf, "> 0 (uF)")
+        if not self.current_limit_a > 0:
+            err("current_limit_a", self.current_limit_a, "> 0 (A)")
+        if not self.slew_limit_v_per_us > 0:
+            err("slew_limit_v_per_us", self.slew_limit_v_per_us, "> 0 (V/us)")
+
+    def settings(self) -> StackSettings:
+        """The stack model's settings (the amplifier's limits only when it is ``limited``)."""
+        limited = self.amplifier == "limited"
+        return StackSettings(
+            hysteresis=self.hysteresis,
+            width=self.width,
+            shape=self.shape,
+            operators=self.operators,
+            creep=self.creep,
+            capacitance_uf=self.capacitance_uf,
+            current_limit_a=self.current_limit_a if limited else 0.0,
+            slew_limit_v_per_us=self.slew_limit_v_per_us if limited else 0.0,
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
 class Fault:
     """One injected fault: ``[faults.NAME]`` (see docs/testbed.md).
 
@@ -397,6 +467,7 @@ SECTIONS: dict[str, type] = {
     "controller": ControllerSection,
     "identification": IdentificationSection,
     "transmissibility": TransmissibilitySection,
+    "actuators": ActuatorsSection,
 }
 
 
@@ -424,6 +495,7 @@ class Scene:
     controller: ControllerSection
     identification: IdentificationSection
     transmissibility: TransmissibilitySection
+    actuators: ActuatorsSection = field(default_factory=ActuatorsSection)
     faults: tuple[Fault, ...] = ()
     changes: tuple[Change, ...] = ()
     variants: tuple[Variant, ...] = ()

@@ -313,6 +313,7 @@ class RunSession:
             self._note(f"actuator {self.plant.actuator_names[m]} {'isolated' if what == 'isolate' else 'taken back'}")
         for l, gain_db in ctrl.supervise_sensors():
             self._note(f"sensor {self.plant.error_names[l]} isolated: its gain changed by {gain_db:+.1f} dB")
+        ctrl.normalise_steps()  # after the supervisors: the gains of the sensors and actuators in service
         if t >= self._next_refresh and not ctrl.diverged:
             outcome = ctrl.refresh_from_online()
             if track is not None:

@@ -25,6 +25,7 @@ import numpy as np
 from ..control import Decentralized, Watchdog, controller_needs, get_controller, make_controller
 from ..control.registry import filters_reference, uses_path_model
 from ..core.validation import thread_count
+from ..piezo.stack import StackModel
 from ..plant import MujocoPlant
 from ..signals.gearmesh import GearMeshGenerator, GearMeshSpec, SpeedProfile, Tachometer
 from . import records
@@ -102,7 +103,34 @@ class Testbed:
             )
             if faults
             else None,
+            stacks=self.stacks(plant),
+            compensator=self.compensator(plant),
         )
+
+    def compensator(self, plant: MujocoPlant) -> tuple[np.ndarray, np.ndarray] | None:
+        """The inverse PI operator in the drive path (``controller.compensation = "inverse"``), identified once
+        from a quasi-static sweep of the scene's stacks (:func:`mslms.piezo.compensation.identify`)."""
+        if self.scene.controller.compensation != "inverse":
+            return None
+        c = self.compensation(plant)
+        return c.inverse_thresholds, c.inverse_weights
+
+    def compensation(self, plant: MujocoPlant):
+        """The identified compensator (:class:`~mslms.piezo.compensation.Compensator`), cached."""
+        from ..piezo.compensation import identify
+
+        if getattr(self, "_compensation", None) is None:
+            a = self.scene.actuators
+            v_max = float(np.min(np.abs(np.clip(plant.actuator_ranges, -1e300, 1e300))))
+            self._compensation = identify(a.settings(), v_max, operators=a.operators, dt=plant.dt)
+        return self._compensation
+
+    def stacks(self, plant: MujocoPlant) -> StackModel | None:
+        """The scene's piezo stack model for ``plant`` (``[actuators]``), None when it leaves the drive as it is."""
+        settings = self.scene.actuators.settings()
+        if not settings.active:
+            return None
+        return StackModel(settings, plant.n_act, plant.actuator_ranges, plant.actuator_poles_s, plant.dt)
 
     def excitation(self, physics_hz: float, seed: int | None = None) -> GearMeshGenerator:
         """The scene's gear-mesh generator at the physics rate (seeded by the scene unless ``seed``)."""
@@ -335,7 +363,7 @@ class Testbed:
         gen = sess.gen
         ctrl = self.controller(plant.drive_limits)
         every = max(1, round(control_hz / _WEIGHT_RECORDS_PER_S))
-        rec = RunRecords(n, plant, self.n_refs, s.record_divider, ctrl, n_on, every)
+        rec = RunRecords(n, plant, self.n_refs, s.record_divider, ctrl, n_on, every, stacks=loop.stacks is not None)
         rec.keep_error_rows(n_off // 2, n_off)  # the watchdog's reference level, read during the run
         if ctrl is not None:
             _warn_unstable_feedback(ctrl, ident)
@@ -396,6 +424,10 @@ class Testbed:
             shaft_hz=rec.shaft_hz,
             weights=weights,
             weight_index=rec.weight_index,
+            stack=rec.stack,
+            compensation=None if loop.compensated is False else self.compensation(plant).report(),
+            actuator_poles_s=plant.actuator_poles_s.tolist(),
+            actuator_ranges_v=np.clip(plant.actuator_ranges, -1e300, 1e300).tolist(),
             divergence_index=None if divergence is None else n_off + divergence.index,
             divergence_reason=None if divergence is None else divergence.reason,
             error_names=list(plant.error_names),

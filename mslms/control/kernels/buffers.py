@@ -180,6 +180,7 @@ class KernelBuffers(Supervision):
         ib[Lo.I_OFF : Lo.I_OFF + Lo.N_SECTIONS + 1] = offsets
         self.ib = ib
         self.fb = np.zeros(int(offsets[-1]), dtype=np.float64)
+        self.section("qs")[:] = 1.0  # every reference at the controller's own step
 
     # ---- sections ---------------------------------------------------------------------------------------
     def section(self, name: str) -> np.ndarray:
@@ -233,11 +234,13 @@ class KernelBuffers(Supervision):
     # ---- state ------------------------------------------------------------------------------------------
     def reset(self, design: Mapping[str, np.ndarray]) -> None:
         """Zero weights, histories and counters (:data:`STATE_SECTIONS`), re-arm the watchdog and the sensor
-        screening (keeping their control-off levels); an adaptive predictor restarts from ``design["pc"]``."""
+        screening (keeping their control-off levels); an adaptive predictor restarts from ``design["pc"]``;
+        every reference's step scale back to 1."""
         for name in STATE_SECTIONS:
             self.section(name)[:] = 0.0
         if "pc" in design:
             self.section("pc")[:] = np.ravel(design["pc"])
+        self.section("qs")[:] = 1.0
         par = self.section("par")
         par[Lo.P_MSF] = par[Lo.P_MSREF] = 0.0
         for i in (Lo.I_DIV, Lo.I_DIVK, Lo.I_DIVWHY, Lo.I_K, Lo.I_NREF, Lo.I_NISO):

@@ -35,8 +35,12 @@ def package_digest() -> str:
     return h.hexdigest()[:16]
 
 
+#: compiled modules outside the package that the closed loop compiles in too (the piezo stacks)
+COMPILED_ELSEWHERE = tuple(PACKAGE.parents[1] / "piezo" / name for name in ("hysteresis.py", "stack.py"))
+
+
 def _modules() -> list[Path]:
-    return [p for p in sorted(PACKAGE.glob("*.py")) if p.name not in PYTHON_SIDE]
+    return [p for p in sorted(PACKAGE.glob("*.py")) if p.name not in PYTHON_SIDE] + list(COMPILED_ELSEWHERE)
 
 
 def carriers() -> list[Path]:

@@ -11,7 +11,7 @@ from .layout import A_ISO, I_OACT, I_ONL, I_PHP, O_CSC, O_RS, P_ALPHA, P_DELTA, 
 from .phasor import _phasor_reference
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "2ccb267f5e50aac8"
+KERNELS_DIGEST = "39056b6b614a6cd5"
 
 
 #: the rules the SISO block loop is specialised for (every rule but NONE; a new rule runs the general loop
@@ -49,13 +49,14 @@ def _feedforward_output(ib, st, L, M, R, T, Ls, filt):
 def _feedforward_adapt(cfg, ib, st, e, t):
     """One step of the feedforward weights on error row ``e[t]`` (L,), descending the gradient of e = d + S y.
 
-    The step is ``mu`` (LMS, SM-LMS 1) or ``mu`` over the (filtered) reference's power (NLMS); SM-LMS 1
+    The step is ``mu`` (LMS, SM-LMS 1) or ``mu`` over the (filtered) reference's power (NLMS), times each
+    reference's scale ``qs`` (1 unless the online model's gain at its frequency rescaled it); SM-LMS 1
     steps on alpha (alpha e_k + e_{k-1}) (eq. 35) instead of e_k.  Slowed while online identification says
     its model is wrong, still while a refit solves.  Returns 0, or the divergence reason when the weights are
     not finite or ran away (the tick stops the controller)."""
     M, R, T, L, _, _, ff, filt, _, _, _, _ = cfg
     par, eprev = st.par, st.eprev
-    w, rbuf, xf, sat = st.w, st.rbuf, st.xf, st.sat
+    w, rbuf, xf, sat, qs = st.w, st.rbuf, st.xf, st.sat, st.qs
     mu, alpha = par[P_MU], par[P_ALPHA]
     if ib[I_ONL] == ONL_CLEANED and ib[I_OACT] != 0:  # slowed while the online model is measurably wrong
         mu *= st.os[O_CSC]
@@ -82,6 +83,7 @@ def _feedforward_adapt(cfg, ib, st, e, t):
             step = mu / (par[P_DELTA] + pw)
         if filt != 0:
             for q in range(R):
+                sq = step * qs[q]
                 for j in range(T):
                     grad = 0.0
                     for l in range(L):
@@ -89,7 +91,7 @@ def _feedforward_adapt(cfg, ib, st, e, t):
                         if ff == FF_SMLMS1:  # eq. 35: alpha (alpha e_k + e_{k-1})
                             el = alpha * (alpha * el + eprev[l])
                         grad += el * xf[l, m, q, j]
-                    v = keep * w[m, q, j] - step * grad
+                    v = keep * w[m, q, j] - sq * grad
                     w[m, q, j] = v
                     wmax = max(wmax, abs(v))
         else:
@@ -97,8 +99,9 @@ def _feedforward_adapt(cfg, ib, st, e, t):
             if ff == FF_SMLMS1:
                 g = alpha * (alpha * g + eprev[m])
             for q in range(R):
+                sq = step * qs[q]
                 for j in range(T):
-                    v = keep * w[m, q, j] - step * g * rbuf[q, j]
+                    v = keep * w[m, q, j] - sq * g * rbuf[q, j]
                     w[m, q, j] = v
                     wmax = max(wmax, abs(v))
     if not (wmax <= par[P_WLIM]):  # NaN compares false: caught here too

@@ -32,7 +32,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "2ccb267f5e50aac8"
+KERNELS_DIGEST = "39056b6b614a6cd5"
 
 
 @_inline

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from collections import namedtuple
 
-from .codes import FB_SMC, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
+from .codes import FB_SMC, FF_NONE, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "2ccb267f5e50aac8"
+KERNELS_DIGEST = "39056b6b614a6cd5"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -106,6 +106,7 @@ State = namedtuple(
         "Kdd",  # [mpsmc]
         "dz",  # [mpsmc]
         "ltab",  # [mpsmc]
+        "qs",  # [feedforward] each reference's step scale, 1 unless the online model rescaled it (R,)
     ],
 )
 (
@@ -157,6 +158,7 @@ State = namedtuple(
     S_KDD,
     S_DZ,
     S_LTAB,
+    S_QS,
 ) = range(len(State._fields))
 N_SECTIONS = len(State._fields)
 N_INT = I_OFF + N_SECTIONS + 1
@@ -294,7 +296,8 @@ def _shapes(ib):
     sync = ((ks, 3 if G else 0), (N_SYS if G else 0,), (N_SYST if G else 0,), (G, 1 + 2 * ks if G else 0))
     horizon = ((M if G else 0, N1, L if G else 0), (N1, L if G else 0), (2 if G else 0, N1 + 1 if G else 0, ks))
     online = ((L if on else 0,), (N_OS if on else 0,), (mo, N_AH if on else 0))
-    return head + tail + online + refit + phasor + sync + horizon
+    step = ((R if ib[I_FF] != FF_NONE else 0,),)
+    return head + tail + online + refit + phasor + sync + horizon + step
 
 
 @_inline
@@ -362,6 +365,7 @@ def _unpack(ib, fb):
         _sec(ib, fb, S_KDD).reshape(sh[S_KDD]),
         _sec(ib, fb, S_DZ).reshape(sh[S_DZ]),
         _sec(ib, fb, S_LTAB).reshape(sh[S_LTAB]),
+        _sec(ib, fb, S_QS),
     )
 
 

@@ -7,7 +7,7 @@ import numpy as np
 from .common import _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "2ccb267f5e50aac8"
+KERNELS_DIGEST = "39056b6b614a6cd5"
 
 
 #: the phasor filtered reference refreshes a pair's gains when its frequency has moved by more than this over

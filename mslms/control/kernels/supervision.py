@@ -27,7 +27,8 @@ class Supervision:
         """After the watchdog stopped the controller: weights, histories and the stop cleared as :meth:`reset`
         clears them, keeping what the run has learnt and decided: the sample count, the online model and its
         schedule (whose floors, from before the stop, make the error of a wrong model an excess: a new
-        identification), the isolated sensors and actuators and the watchdog's control-off level.  A refit
+        identification) and the references' step scales it gave, the isolated sensors and actuators and the
+        watchdog's control-off level.  A refit
         whose record the reset clears is abandoned."""
         par = self.section("par")
         ms_ref = float(par[Lo.P_MSREF])
@@ -35,7 +36,9 @@ class Supervision:
         ah = self.view("ah")
         iso = ah[:, Lo.A_ISO].copy()
         hl = self.view("hl").copy()
+        qs = self.section("qs").copy()  # the steps as the online model scaled them (the model is kept)
         self.reset(design)
+        self.section("qs")[:] = qs
         self.ib[Lo.I_K], self.ib[Lo.I_NISO] = k, n_iso
         ah[:, Lo.A_ISO] = iso
         view = self.view("hl")
