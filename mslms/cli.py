@@ -198,7 +198,31 @@ def _cmd_identify(args) -> int:
         f"linearisation: max |eig| = {lin['max_abs_eig']:.6f} ({stable}); modes (Hz): "
         + ", ".join(f"{m['freq_hz']:.1f}" for m in lin["modes"])
     )
-    print(f"\nwrote {js}, {npz} and {len(figures)} figure(s)")
+    if scene.actuators.settings().active:
+        print(
+            "  (the linearisation is of the structure and the amplifiers' pole: it takes the stacks as linear; "
+            "the identified path is of the plant with its stacks)"
+        )
+    written = [js, npz]
+    tb = Testbed(scene)
+    if scene.actuators.hysteresis != "none":  # the stacks' loop as a bench sweep sees it, and its compensator
+        from .core.atomic import write_json
+
+        comp = tb.compensation(plant)
+        rep = comp.report()
+        write_json(out / "stack_compensation.json", {"scene": scene.name, **rep})
+        written.append(out / "stack_compensation.json")
+        if not args.no_figures:
+            from .plots.stack_figures import write_stack_loop_figure
+
+            figures.append(write_stack_loop_figure(comp, out / "stack_loop.png"))
+        print(
+            f"stacks ({scene.actuators.hysteresis}): quasi-static loop {rep['measured_width']:.3g} of the stroke "
+            f"wide; fitted {rep['operators']}-operator Prandtl-Ishlinskii {rep['fitted_width']:.3g} wide (rms "
+            f"residual {100 * rep['fit_residual']:.2g} % of the stroke); its inverse leaves "
+            f"{100 * rep['compensated_residual']:.2g} % at worst ({100 * rep['uncompensated_residual']:.2g} % without)"
+        )
+    print(f"\nwrote {', '.join(str(p) for p in written)} and {len(figures)} figure(s)")
     return 0
 
 

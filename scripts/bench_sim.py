@@ -57,6 +57,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per measurement")
     ap.add_argument("--reps", type=int, default=5, help="interleaved repetitions of every row")
     ap.add_argument("--memory", default="30,300", help="on-window lengths (s) of the memory runs; '' skips them")
+    ap.add_argument("--only", default="", help="time only the rows whose label holds this text (and the baseline)")
     args = ap.parse_args()
 
     scene = load_scene(SCENE)
@@ -123,6 +124,8 @@ def main():
         stacks = [("actuators.hysteresis", kind), ("actuators.creep", 0.01), ("actuators.amplifier", "limited")]
         rows[f"compiled closed loop, 4x4 fxlms, {kind} stacks"] = closed("compiled", "fxlms", stacks)
     rows["python closed loop, 4x4 fxlms"] = closed("python", "fxlms")
+    if args.only:
+        rows = {k: f for i, (k, f) in enumerate(rows.items()) if i == 0 or args.only in k}
     for fn in rows.values():  # compile / warm every path before timing
         fn()
     times = {label: [] for label in rows}

@@ -250,8 +250,13 @@ def test_the_digest_changes_with_any_module(tmp_path, monkeypatch):
     shutil.copytree(digest.PACKAGE, pkg, ignore=shutil.ignore_patterns("__pycache__"))
     consumer = tmp_path / "loop_kernel.py"
     shutil.copy(digest.CONSUMERS[0], consumer)
+    elsewhere = []
+    for src in digest.COMPILED_ELSEWHERE:  # the piezo modules, copied too: the real files are never written
+        elsewhere.append(tmp_path / src.name)
+        shutil.copy(src, elsewhere[-1])
     monkeypatch.setattr(digest, "PACKAGE", pkg)
     monkeypatch.setattr(digest, "CONSUMERS", (consumer,))
+    monkeypatch.setattr(digest, "COMPILED_ELSEWHERE", tuple(elsewhere))
     before = digest.package_digest()
     assert not digest.stale()
     (pkg / "smc.py").write_text((pkg / "smc.py").read_text() + "\n# an edit\n")

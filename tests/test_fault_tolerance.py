@@ -198,3 +198,30 @@ def test_a_dead_stack_leaves_the_other_three_controlling():
     assert not s["diverged"]
     assert all(v >= 30.0 for v in _attenuation_1xgm(s).values()), _attenuation_1xgm(s)
     assert s["faults"]["injected"][0]["name"] == "stack3"
+
+
+def test_a_sensor_bias_is_found_and_removed_and_no_healthy_sensor_is_taken_for_one(plant):
+    """A constant offset on one sensor (a zero drift): its reading's mean, against its fluctuation, marks it
+    within the slow mean's time constant (16 of the screening's); from then on the controller adapts on the reading less
+    its mean (the sensor stays in service); the healthy sensors, tones and noise, are never marked."""
+    r, d = _signals(20000)
+    k0, bias = 3000, 0.5
+
+    def fault(k, e):
+        if k >= k0:
+            e[2] += bias
+
+    c = _armed(_ctrl(plant), d)
+    _run(c, plant, r, d, fault)
+    h = c.sensor_health()
+    assert c.divergence is None and not any(x["isolated"] for x in h)
+    tau = 1.0 / c.watchdog.fast_coef  # the slow mean's time constant is 16 of these
+    assert k0 < h[2]["bias_found"] < k0 + 16 * tau
+    assert h[2]["bias"] == pytest.approx(bias, rel=0.05)
+    # nothing before the fault (here, on a plant with a DC gain, the biased sensor's error does pass a little DC
+    # into the drive through the adaptation, which another sensor may read and have removed too: harmless)
+    assert all(x["bias_found"] is None or x["bias_found"] > h[2]["bias_found"] for i, x in enumerate(h) if i != 2)
+    assert abs(c.kernel.view("ec")[2]) < 0.1 * bias  # the last sample adapted on, without its offset
+    clean = _armed(_ctrl(plant), d)
+    _run(clean, plant, r, d)
+    assert all(x["bias_found"] is None for x in clean.sensor_health())  # 20000 healthy samples: none marked

@@ -56,12 +56,12 @@ def test_pi_major_loop_has_its_width_and_closes(width, shape):
 @pytest.mark.parametrize(("width", "shape"), [(0.12, 1.0), (0.1, 3.0)])
 def test_bouc_wen_major_loop_has_its_width_and_closes(width, shape):
     alpha, beta, gamma, g = bouc_wen_parameters(width, shape, VMAX)
-    v = _triangle(100)
+    v = _triangle(102)  # the loop settles over its first two cycles from the virgin state, then repeats
     y = g * (v - bouc_wen_states(alpha, beta, gamma, v))
     last = slice(-2 * 999, None)
     assert major_loop_width(v[last], y[last], VMAX) == pytest.approx(width, rel=0.01)
     cycle = 2 * 999
-    assert np.max(np.abs(y[-cycle:] - y[-51 * cycle : -50 * cycle])) < 1e-6 * VMAX  # no drift over 50 cycles
+    assert np.max(np.abs(y[-cycle:] - y[-100 * cycle : -99 * cycle])) < 1e-6 * VMAX  # cycle 102 = cycle 3
 
 
 def test_pi_and_its_inverse_compose_to_the_identity():

@@ -564,7 +564,7 @@ def test_cases_are_points_of_overrides_that_go_together(tmp_path):
     assert dict(pts[0].overrides) == {"plant.mass_scale": 0.9, "sim.seed": 2, "plant.stiffness_scale": 0.9}
     assert dict(pts[-1].overrides) == {"plant.mass_scale": 1.1, "plant.stiffness_scale": 1.1}
     assert st.describe()["cases"][1] == {"plant.mass_scale": 1.1}
-    for scene, name, n in (("gearbox_plant_change", "plant_changes", 9), ("gearbox_actuator_fault", "faults", 40)):
+    for scene, name, n in (("gearbox_plant_change", "plant_changes", 9), ("gearbox_actuator_fault", "faults", 48)):
         study = Study.parse(str(REPO / "scenes" / f"{scene}.toml"), cases=name)
         assert len(study.cases) == n and study.cases_file.endswith(f"{name}.toml")
         validate(study, SceneSource.read(study.scene), study.points())

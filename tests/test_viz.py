@@ -523,3 +523,39 @@ def test_choice_parameters_are_dropdowns_and_switch_the_predictor(scene, ident):
                 break
             time.sleep(0.05)
         assert h.source.ctrl.params.predictor == other, h.source.message
+
+
+def test_the_view_shows_a_stacks_loop_and_its_current(tmp_path):
+    """gearbox_hysteresis: the live source's snapshot carries each stack's voltage and stroke over a shaft
+    revolution and its current; the panel draws the selected stack's loop and its current against the 2 A
+    limit; a replay of the run shows the same from its record."""
+    from mslms.testbed.testbed import simulate
+    from mslms.viz.app import start_view
+    from mslms.viz.live import LiveSim
+    from mslms.viz.panel_data import stack_html
+    from mslms.viz.replay import ReplaySource
+
+    hyst = load_scene(
+        ROOT / "scenes" / "gearbox_hysteresis.toml", [("sim.settle_s", 0.1), ("identification.duration_s", 0.3)]
+    )
+    sim = LiveSim(hyst, controller="fxlms")
+    assert sim.has_stacks
+    for _ in range(12):
+        s = sim.step()
+    st = s.stack
+    assert st is not None and st.voltage.shape == st.stroke.shape == (round(10000 / 30), 4)
+    assert np.all(st.current_rms > 0) and np.all(st.current_peak <= 2.0 + 1e-9) and st.current_limit_a == 2.0
+    assert np.ptp(st.voltage[:, 0]) > 1.0 and not np.allclose(st.voltage, st.stroke)  # a loop, not a line
+    html = stack_html(st, 1, "piezo1")
+    assert "<polyline" in html and "of the 2 A limit" in html and stack_html(None, 0, "x") == ""
+    assert not LiveSim(load_scene(SCENE, [("sim.settle_s", 0.1)]), controller="off").has_stacks
+    short = load_scene(
+        ROOT / "scenes" / "gearbox_hysteresis.toml", [("sim.settle_s", 0.1), ("sim.off_s", 0.1), ("sim.on_s", 0.1)]
+    ).with_controller("off")
+    simulate(short).save(tmp_path / "run")
+    rp = ReplaySource(tmp_path / "run")
+    assert rp.has_stacks and rp.snapshot_at(rp.result.n_samples).stack.current_limit_a == 2.0
+    with start_view(replay=tmp_path / "run", port=0) as h:
+        time.sleep(0.3)
+        assert h.viewer.panel.plots.stack is not None
+        assert "stack loop" in h.viewer.panel.plots.stack.content or "<svg" in h.viewer.panel.plots.stack.content

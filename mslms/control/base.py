@@ -102,6 +102,10 @@ class Watchdog:
         controller adapts and feeds back as if it read 0 (MPSMC: as if it read the model's prediction), and
         the others go on; it is taken back after ``recover_samples`` clean readings.  The whole controller
         stops only when every sensor is isolated.  Off: any non-finite reading stops the controller.
+    bias_sensors : tuple of bool, optional
+        With ``isolate_sensors``: the sensors screened for a bias (a reading's slow mean far above its
+        fluctuation, removed from then on, :mod:`.kernels.health`); None: every sensor.  The testbed
+        screens its accelerometers only (a load cell's steady force is real).
     """
 
     weight_limit: float = 1e8
@@ -113,6 +117,7 @@ class Watchdog:
     stuck_samples: int = 64
     recover_samples: int = 1024
     isolate_ratio_db: float = 60.0
+    bias_sensors: tuple | None = None
 
     def __post_init__(self):
         check_float("watchdog.weight_limit", self.weight_limit, 0.0, low_open=True)
@@ -309,6 +314,10 @@ class Controller:
         )
         have = {f.name: getattr(p, f.name) for f in fields(p)}
         wd = self.watchdog
+        if wd.bias_sensors is not None:
+            if len(wd.bias_sensors) != L:
+                raise ValueError(f"watchdog.bias_sensors must have one flag per sensor ({L}), got {wd.bias_sensors!r}")
+            k.set_bias_sensors(np.array(wd.bias_sensors, dtype=bool))
         lo, hi = self.limits if self.limits is not None else (-math.inf, math.inf)
         k.set_parameters(
             mu=have.get("mu", 0.0),

@@ -56,6 +56,9 @@ class Compensator:
     fit_residual: float
     residual: float
     uncompensated: float
+    sweep_v: np.ndarray  # the fit's sweep (the cycles it read), V
+    sweep_y: np.ndarray  # the stacks' effective voltage along it, V
+    sweep_fit: np.ndarray  # the fitted operator's along it, V
 
     def report(self) -> dict:
         """JSON-ready figures."""
@@ -139,4 +142,7 @@ def identify(settings: StackSettings, v_max: float, operators: int = 16, dt: flo
         fit_residual=float(np.sqrt(np.mean((fit[keep] - y[keep]) ** 2)) / span),
         residual=float(np.max(np.abs(y_comp[sl] - check[sl])) / span),
         uncompensated=float(np.max(np.abs(y_raw[sl] - check[sl])) / span),
+        sweep_v=v[keep][::10].copy(),
+        sweep_y=y[keep][::10].copy(),
+        sweep_fit=fit[keep][::10].copy(),
     )

@@ -48,7 +48,7 @@ import numpy as np
 from numba import njit
 
 # numba caches by file: this changes with the kernel package and these modules (mslms.control.kernels.digest)
-KERNELS_DIGEST = "39056b6b614a6cd5"
+KERNELS_DIGEST = "351eb4f1817fb026"
 
 _inline = njit(cache=True, nogil=True, _nrt=False, inline="always")
 

@@ -33,7 +33,7 @@ from numba import njit
 from .hysteresis import bouc_wen_parameters, bouc_wen_step, pi_inverse, pi_step, pi_weights
 
 # numba caches by file: this changes with the kernel package and these modules (mslms.control.kernels.digest)
-KERNELS_DIGEST = "39056b6b614a6cd5"
+KERNELS_DIGEST = "351eb4f1817fb026"
 
 _inline = njit(cache=True, nogil=True, _nrt=False, inline="always")
 

@@ -146,16 +146,17 @@ def change_columns(s: dict, referenced: set | None = None) -> dict:
 
 
 def fault_columns(s: dict, referenced: set) -> dict:
-    """A run with injected faults: ``fault_detected_s`` (the first isolation of a sensor or an actuator, s;
-    empty when none), ``fault_isolated`` (what is isolated at the end, ``;``-separated), and per referenced
-    line ``LABEL healthy_worst_db``: its worst attenuation over the sensors no sensor fault was injected on
-    (the healthy feet); none without faults."""
+    """A run with injected faults: ``fault_detected_s`` (the first isolation of a sensor or an actuator, or
+    the first bias found on a sensor, s; empty when none), ``fault_isolated`` (what is isolated at the end,
+    ``;``-separated), and per referenced line ``LABEL healthy_worst_db``: its worst attenuation over the
+    sensors no sensor fault was injected on (the healthy feet); none without faults."""
     f = s.get("faults")
     if not f or not f.get("injected"):
         return {}
     stacks = f["actuators"] if isinstance(f["actuators"], list) else []
     rows = [(h["sensor"], h) for h in f["sensors"]] + [(h["actuator"], h) for h in stacks]
     first = [h["first_isolated_s"] for _, h in rows if h["first_isolated_s"] is not None]
+    first += [h["bias_found_s"] for _, h in rows if h.get("bias_found_s") is not None]  # a bias found and removed
     out = {
         "fault_detected_s": min(first) if first else None,
         "fault_isolated": ";".join(name for name, h in rows if h["isolated_at_end"]),

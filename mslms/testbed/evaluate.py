@@ -219,7 +219,7 @@ def _faults(r: SimResult) -> dict | None:
             "reason": h["reason"],
             "first_isolated_s": at_s(h["first_isolated"]),
             "last_change_s": at_s(h["last_change"]),
-        }
+        } | ({"bias_found_s": at_s(h.get("bias_found")), "bias_at_end": h.get("bias")} if key == "sensor" else {})
 
     sensors = [isolation(h, "sensor") for h in r.sensor_health]
     actuators = [
@@ -227,7 +227,7 @@ def _faults(r: SimResult) -> dict | None:
         | {"path_level_db_at_end": finite_or_none(h["level_db"], 2), "path_gain_at_end": finite_or_none(h["gain"], 4)}
         for h in r.actuator_health
     ]
-    if not injected and not any(s["isolations"] for s in sensors + actuators):
+    if not injected and not any(s["isolations"] or s.get("bias_found_s") is not None for s in sensors + actuators):
         return None
     return {
         "injected": injected,
@@ -365,6 +365,11 @@ def tone_table(summary: dict) -> str:
                             else f"taken back at {h['last_change_s']:g} s"
                         )
                         + (f", {h['isolations']} isolations" if h["isolations"] > 1 else "")
+                    )
+                if h.get("bias_found_s") is not None:
+                    lines.append(
+                        f"sensor {h[key]}: a bias found at {h['bias_found_s']:g} s and removed from its reading "
+                        f"(its mean at the end {h['bias_at_end']:+.4g})"
                     )
     return "\n".join(lines)
 

@@ -20,6 +20,7 @@ class SensorFault(IntEnum):
     STUCK = 2  # repeats its last healthy reading
     NOISE = 3  # a noise burst of rms ``value`` added
     GAIN = 4  # scaled by ``value`` (a wrong sensitivity)
+    BIAS = 5  # ``value`` added (an offset: a zero drift, a ground loop), sensor units
 
 
 class ActuatorFault(IntEnum):
@@ -41,5 +42,5 @@ SENSOR_FAULTS = tuple(kind_name(k) for k in SensorFault)
 ACTUATOR_FAULTS = tuple(kind_name(k) for k in ActuatorFault)
 
 # the int aliases the compiled loop branches on (numba freezes a global int)
-S_DROPOUT, S_NAN, S_STUCK, S_NOISE, S_GAIN = map(int, SensorFault)
+S_DROPOUT, S_NAN, S_STUCK, S_NOISE, S_GAIN, S_BIAS = map(int, SensorFault)
 A_DEAD, A_STUCK, A_GAIN, A_SIGN = map(int, ActuatorFault)

@@ -7,10 +7,10 @@ from the loop's reset, which a run does at the start of its control-off window.
 Sensor faults change the sample the *controller* sees (the recorded error stays the measured one, so the
 metrics say what the struts really transmit): ``dropout`` reads 0, ``nan`` reads NaN, ``stuck`` repeats the
 last sample before the fault, ``noise`` adds a seeded burst of ``value`` rms, ``gain`` multiplies by
-``value``.  Actuator faults change the drive the stack *receives* (the recorded drive stays the commanded
-one): ``dead`` gives 0, ``stuck`` holds the last drive before the fault, ``gain`` multiplies by ``value``,
-``sign`` flips it.  The compiled loop applies them in :mod:`.loop_kernel`; :func:`sensor_faults_py` and
-:func:`actuator_value_py` are the reference the Python loop uses.
+``value``, ``bias`` adds ``value``.  Actuator faults change the drive the stack *receives* (the recorded
+drive stays the commanded one): ``dead`` gives 0, ``stuck`` holds the last drive before the fault, ``gain``
+multiplies by ``value``, ``sign`` flips it.  The compiled loop applies them in :mod:`.loop_kernel`;
+:func:`sensor_faults_py` and :func:`actuator_value_py` are the reference the Python loop uses.
 """
 
 from __future__ import annotations
@@ -109,6 +109,8 @@ def sensor_faults_py(lf: LoopFaults, fnoise, k: int, tick: int, e: np.ndarray) -
             e[l] += lf.sv[i] * fnoise[k, l]
         elif kind == SensorFault.GAIN:
             e[l] *= lf.sv[i]
+        elif kind == SensorFault.BIAS:
+            e[l] += lf.sv[i]
 
 
 def actuator_value_py(lf: LoopFaults, tick: int, m: int, v: float) -> float:

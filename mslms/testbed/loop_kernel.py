@@ -28,12 +28,12 @@ from numba.extending import intrinsic
 from ..control import kernels as K
 from ..piezo.hysteresis import pi_step
 from ..piezo.stack import accumulate, finish_tick, stack_substep
-from .fault_kinds import A_DEAD, A_GAIN, A_SIGN, A_STUCK, S_DROPOUT, S_GAIN, S_NAN, S_NOISE, S_STUCK
+from .fault_kinds import A_DEAD, A_GAIN, A_SIGN, A_STUCK, S_BIAS, S_DROPOUT, S_GAIN, S_NAN, S_NOISE, S_STUCK
 
 # numba's cache of :func:`run_ticks` is keyed on this file only, not on the controller kernels it compiles in:
 # the digest of the kernel package (mslms.control.kernels.digest) is written here so that a change there
 # changes this file too (tests/test_compiled_loop.py fails until it is updated), and no stale loop is loaded
-KERNELS_DIGEST = "39056b6b614a6cd5"
+KERNELS_DIGEST = "351eb4f1817fb026"
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
 
@@ -67,6 +67,8 @@ def sensor_faults(sf, sv, shold, fnoise, k, tick, e):
             e[l] += sv[i] * fnoise[k, l]
         elif kind == S_GAIN:
             e[l] *= sv[i]
+        elif kind == S_BIAS:
+            e[l] += sv[i]
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")

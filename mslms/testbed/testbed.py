@@ -125,6 +125,18 @@ class Testbed:
             self._compensation = identify(a.settings(), v_max, operators=a.operators, dt=plant.dt)
         return self._compensation
 
+    def _bias_sensors(self) -> tuple[bool, ...]:
+        """Which error sensors the screening checks for a bias: the accelerometers (a load cell's steady force
+        is a real change of the strut's preload, not a fault)."""
+        if getattr(self, "_accelerometers", None) is None:
+            m = mujoco.MjModel.from_xml_path(str(self.scene.model_path()))
+            acc = int(mujoco.mjtSensor.mjSENS_ACCELEROMETER)
+            names = [n.partition(":")[0] for n in self.scene.plant.error_sensors]
+            self._accelerometers = tuple(
+                int(m.sensor_type[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, n)]) == acc for n in names
+            )
+        return self._accelerometers
+
     def stacks(self, plant: MujocoPlant) -> StackModel | None:
         """The scene's piezo stack model for ``plant`` (``[actuators]``), None when it leaves the drive as it is."""
         settings = self.scene.actuators.settings()
@@ -237,10 +249,15 @@ class Testbed:
         needs = controller_needs(cls)
         limit = (-c.limit_v, c.limit_v) if c.limit_v > 0 else limits
 
-        watchdog = Watchdog(isolate_sensors=c.isolate_sensors)
+        watchdog = Watchdog(isolate_sensors=c.isolate_sensors, bias_sensors=self._bias_sensors())
 
-        def one(idn: PathIdentification):
-            kw = dict(c.params, limit=limit, watchdog=watchdog)
+        def one(idn: PathIdentification, sensor: int | None = None):
+            wd = (
+                watchdog
+                if sensor is None
+                else replace(watchdog, bias_sensors=watchdog.bias_sensors[sensor : sensor + 1])
+            )
+            kw = dict(c.params, limit=limit, watchdog=wd)
             if "path" in needs:
                 kw["path"] = idn.path
             if "filtered" in needs:
@@ -264,7 +281,7 @@ class Testbed:
                     f"controller.structure = 'decentralized' pairs actuator m with sensor m and needs "
                     f"as many of each, got {ident.path.n_act} actuators and {ident.path.n_err} sensors"
                 )
-            return Decentralized([one(ident.diagonal(i)) for i in range(ident.path.n_act)])
+            return Decentralized([one(ident.diagonal(i), i) for i in range(ident.path.n_act)])
         return one(ident)
 
     def line_frequencies(self, control_hz: float) -> dict:
@@ -604,8 +621,8 @@ def _channel_report(reports: list[dict], names, key: str, n_off: int) -> list[di
     out = []
     for name, h in zip(names, reports, strict=False):
         h = dict(h, **{key: name})
-        for k in ("first_isolated", "last_change"):
-            if h[k] is not None:
+        for k in ("first_isolated", "last_change", "bias_found"):
+            if h.get(k) is not None:
                 h[k] += n_off
         out.append(h)
     return out

@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 
 from ..metrics import tone_amplitudes
+from ..piezo.stack import N_REC
 from ..testbed.order_track import window_line_amplitudes
 from ..testbed.scene import Scene, SceneError
 from ..testbed.testbed import at_ticks
@@ -85,6 +86,47 @@ class Snapshot:
     params: dict = field(default_factory=dict)
     chunks: int = 0
     health: str = ""  # the controller's isolated sensors and the faults active now, one line (empty: none)
+    # the piezo stacks (a scene with [actuators]; None without a stack model): their voltage and effective
+    # voltage over the last shaft revolution (n, M) V, and over the RMS window each stack's current rms and
+    # peak (M,) A and the share of physics steps at the amplifier's limit (M,); the current limit (A, None: none)
+    stack: StackView | None = None
+
+
+@dataclass
+class StackView:
+    """What the view shows of the piezo stacks (see :attr:`Snapshot.stack`)."""
+
+    voltage: np.ndarray  # (n, M) V, the stacks' voltage over the last shaft revolution
+    stroke: np.ndarray  # (n, M) V, the effective voltage (stroke of a linear stack) over it
+    current_rms: np.ndarray  # (M,) A
+    current_peak: np.ndarray  # (M,) A
+    limited: np.ndarray  # (M,) share of physics steps at the amplifier's limit
+    current_limit_a: float | None
+
+
+def stack_view(rows: np.ndarray, n_act: int, loop_ticks: int, limit_a: float | None) -> StackView | None:
+    """A :class:`StackView` from the last rows of the loop's stack record ((n, M N_REC), the RMS window; the
+    loop from its last ``loop_ticks``); None for no rows."""
+    from ..piezo.stack import N_REC, R_I2, R_IPEAK, R_LIMITED, R_VSTACK, R_YEFF
+
+    if rows.shape[0] == 0:
+        return None
+    r = rows.reshape(rows.shape[0], n_act, N_REC)
+    last = r[-loop_ticks:]
+    return StackView(
+        voltage=last[:, :, R_VSTACK].copy(),
+        stroke=last[:, :, R_YEFF].copy(),
+        current_rms=np.sqrt(np.mean(r[:, :, R_I2], axis=0)),
+        current_peak=np.max(r[:, :, R_IPEAK], axis=0),
+        limited=np.mean(r[:, :, R_LIMITED], axis=0),
+        current_limit_a=limit_a,
+    )
+
+
+def stack_limit_a(scene) -> float | None:
+    """The amplifier's current limit of a scene's stacks, A (None: an ideal amplifier)."""
+    a = scene.actuators
+    return a.current_limit_a if a.amplifier == "limited" else None
 
 
 class _Ring:
@@ -211,6 +253,8 @@ class LiveSim:
         self._mon = _Ring(nbuf, P)
         self._mon_off = _Ring(nbuf, P)
         self._drv = _Ring(nbuf, M)
+        # the piezo stacks' record, when the scene has a stack model (the view's loop and current)
+        self._stack = _Ring(nbuf, M * N_REC) if self.loop.stacks is not None else None
 
         self.controller_names = ["off", *self._registry()]
         self.params: dict[str, dict] = {}  # per controller: the values set in the GUI
@@ -238,6 +282,11 @@ class LiveSim:
         self._publish()
 
     # ---- public --------------------------------------------------------------------------------------
+    @property
+    def has_stacks(self) -> bool:
+        """Whether the scene has a piezo stack model (the view then shows a stack's loop and current)."""
+        return self._stack is not None
+
     def command(self, name: str, value=None) -> None:
         """Queue a command (applied by the simulation thread before its next chunk; never blocks)."""
         self._queue.put((name, value))
@@ -457,6 +506,8 @@ class LiveSim:
             self._theta.push(at_ticks(block.mesh.shaft_angle_rad, self.session.divider)[:, None])
             self._mon.push(np.nan_to_num(rec.monitor))
             self._drv.push(rec.drive)
+            if self._stack is not None:
+                self._stack.push(rec.stack.reshape(rec.stack.shape[0], -1))
             if block.followers:
                 off = block.followers[0]
                 self._err_off.push(off.error)
@@ -558,6 +609,14 @@ class LiveSim:
             params=dict(self.params.get(self._name, {})),
             chunks=self._chunks,
             health=self._health_line(),
+            stack=None
+            if self._stack is None or not self._stack.filled
+            else stack_view(
+                self._stack.last(nrms),
+                self.plant.n_act,
+                max(2, round(fs / max(self.gen.shaft_hz, 1.0))),
+                stack_limit_a(self.scene),
+            ),
         )
         with self._lock:
             self._snap = snap

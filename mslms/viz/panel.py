@@ -14,7 +14,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import convert as cv
-from .panel_data import atten_html, divergence_markdown, number_step, spectrum_data, status_markdown, trace_data
+from .panel_data import (
+    atten_html,
+    divergence_markdown,
+    number_step,
+    spectrum_data,
+    stack_html,
+    status_markdown,
+    trace_data,
+)
 
 COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
 
@@ -42,6 +50,8 @@ class Plots:
     trace: object
     spectrum: object
     atten: object
+    stack: object = None  # the selected piezo stack's loop and current (a scene with a stack model)
+    stack_choice: object = None  # which stack
 
 
 def param_widget(gui, spec: dict, live: bool, on_change):
@@ -207,7 +217,12 @@ class Panel:
             scales={"x": up.Scale(time=False)},
         )
         atten = gui.add_html("<i>per-tone attenuation: waiting</i>")
-        return Plots(trace, spectrum, atten)
+        stack = choice = None
+        if getattr(self.source, "has_stacks", False):
+            names = tuple(plant.actuator_names)
+            choice = gui.add_dropdown("stack loop of", names, initial_value=names[0])
+            stack = gui.add_html("<i>stack loop: waiting</i>")
+        return Plots(trace, spectrum, atten, stack, choice)
 
     # ---- callbacks ---------------------------------------------------------------------------------------
     def fill_params(self, name: str) -> None:
@@ -267,6 +282,10 @@ class Panel:
         if (spectrum := spectrum_data(snap)) is not None:
             self.plots.spectrum.data = spectrum
         self.plots.atten.content = atten_html(snap.lines, snap.atten_db)
+        if self.plots.stack is not None:
+            names = list(self.source.plant.actuator_names)
+            m = names.index(self.plots.stack_choice.value)
+            self.plots.stack.content = stack_html(snap.stack, m, names[m]) or "<i>stack loop: waiting</i>"
         # assigning sends a message to every client: only on change
         s = status_markdown(snap, self.source.kind, frame_ms)
         if s != self.status.content:

@@ -126,3 +126,40 @@ def status_markdown(snap, kind: str, frame_ms: float) -> str:
 def divergence_markdown(snap) -> str:
     """The warning line (markdown) for a diverged controller; empty when there is none."""
     return f"**⚠ divergence:** {snap.divergence}" if snap.divergence else ""
+
+
+def stack_html(stack, m: int, name: str, size: tuple[int, int] = (240, 170)) -> str:
+    """SVG of stack ``m``'s loop (effective voltage against the stack's voltage over the last shaft
+    revolution) and a line of its current against the amplifier's limit; empty without a stack model.
+
+    Parameters
+    ----------
+    stack : StackView or None
+        :attr:`mslms.viz.live.Snapshot.stack`.
+    m : int
+        The stack shown.
+    name : str
+        Its actuator's name.
+    """
+    if stack is None:
+        return ""
+    v, y = stack.voltage[:, m], stack.stroke[:, m]
+    w, h = size
+    top = max(1e-9, float(np.max(np.abs(np.concatenate([v, y])))))
+    xs = (v / top * 0.45 + 0.5) * w
+    ys = (0.5 - y / top * 0.45) * h
+    pts = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(xs, ys, strict=True))
+    lim = stack.current_limit_a
+    cur = f"current rms {stack.current_rms[m]:.2f} A, peak {stack.current_peak[m]:.2f} A"
+    cur += " (ideal amplifier)" if lim is None else f" of the {lim:g} A limit, at it {100 * stack.limited[m]:.1f} %"
+    frac = 0.0 if lim is None else min(1.0, float(stack.current_peak[m]) / lim)
+    col = "#d62728" if frac >= 0.999 else "#1f77b4"
+    return (
+        f'<div style="font-size:0.85em">{name}: stroke (V of a linear stack) against voltage, +-{top:.0f} V</div>'
+        f'<svg width="{w}" height="{h}" style="background:#fafafa;border:1px solid #ddd">'
+        f'<line x1="0" y1="{h / 2}" x2="{w}" y2="{h / 2}" stroke="#ccc"/>'
+        f'<line x1="{w / 2}" y1="0" x2="{w / 2}" y2="{h}" stroke="#ccc"/>'
+        f'<polyline fill="none" stroke="#1f77b4" stroke-width="1" points="{pts}"/></svg>'
+        f'<div style="width:100%;height:8px;background:#eee"><div style="width:{100 * frac:.0f}%;height:8px;'
+        f'background:{col}"></div></div><div style="font-size:0.75em">{cur}</div>'
+    )

@@ -20,7 +20,17 @@ import numpy as np
 
 from ..testbed.order_track import shaft_angle, window_line_amplitudes
 from ..testbed.results import SimResult
-from .live import RMS_WINDOW_S, SPECTRUM_N, TRACE_S, Snapshot, load_cell_channels, spectrum_db, strut_tendons
+from .live import (
+    RMS_WINDOW_S,
+    SPECTRUM_N,
+    TRACE_S,
+    Snapshot,
+    load_cell_channels,
+    spectrum_db,
+    stack_limit_a,
+    stack_view,
+    strut_tendons,
+)
 
 
 class ReplaySource:
@@ -202,4 +212,21 @@ class ReplaySource:
             sidebands=True,
             divergence=div,
             message=f"replay of {self.path} ({'control on' if on else 'control-off baseline window'})",
+            stack=self._stack_at(k, nrms),
+        )
+
+    @property
+    def has_stacks(self) -> bool:
+        """Whether the run recorded its piezo stacks (the view then shows a stack's loop and current)."""
+        return self.result.stack.shape[0] > 0
+
+    def _stack_at(self, k: int, nrms: int):
+        """The piezo stacks' view after control sample ``k`` (None without a stack record)."""
+        r = self.result
+        if r.stack.shape[0] == 0 or k < 1:
+            return None
+        shaft = float(r.shaft_hz[min(k, len(r.shaft_hz)) - 1]) if len(r.shaft_hz) else 30.0
+        rows = np.asarray(r.stack[max(0, k - nrms) : k])
+        return stack_view(
+            rows, len(r.actuator_names), max(2, round(self.control_hz / max(shaft, 1.0))), stack_limit_a(r.scene)
         )

@@ -181,6 +181,7 @@ class KernelBuffers(Supervision):
         self.ib = ib
         self.fb = np.zeros(int(offsets[-1]), dtype=np.float64)
         self.section("qs")[:] = 1.0  # every reference at the controller's own step
+        self.bias_mask: np.ndarray | None = None  # the sensors screened for a bias (None: all)
 
     # ---- sections ---------------------------------------------------------------------------------------
     def section(self, name: str) -> np.ndarray:
@@ -250,6 +251,16 @@ class KernelBuffers(Supervision):
         hl[:] = 0.0
         hl[:, Lo.H_LAST] = np.nan  # no reading yet: the first one cannot repeat it
         hl[:, Lo.H_REF] = ref
+        if self.bias_mask is not None and hl.shape[0]:
+            hl[~self.bias_mask, Lo.H_BIAS] = -1.0  # not screened for a bias
+
+    def set_bias_sensors(self, mask: np.ndarray) -> None:
+        """Screen only the sensors ``mask`` (L,) marks for a bias (the others' bias slot held at -1, through
+        every reset)."""
+        self.bias_mask = np.asarray(mask, dtype=bool)
+        hl = self.view("hl")
+        if hl.shape[0]:
+            hl[~self.bias_mask, Lo.H_BIAS] = -1.0
 
     def reset_online(self, fir: np.ndarray, noise_gain2: float, step: float) -> None:
         """Online identification back to its start: the model ``fir`` (L, M, Ls), the noise at power gain
@@ -320,7 +331,8 @@ class KernelBuffers(Supervision):
 
     def sensor_rows(self) -> list[dict]:
         """Per sensor of the health screening: isolated now, the last isolation's reason (words), isolations,
-        the first isolation's and the last change's sample (None when never)."""
+        the first isolation's and the last change's sample (None when never), the sample a bias was found at
+        and the reading's mean at the end (None when none)."""
         out = []
         for row in self.view("hl"):
             n = int(row[Lo.H_NISO])
@@ -331,6 +343,9 @@ class KernelBuffers(Supervision):
                     "isolations": n,
                     "first_isolated": int(row[Lo.H_FIRST]) if n else None,
                     "last_change": int(row[Lo.H_CHANGE]) if n else None,
+                    # a bias found (the sample) and removed: the reading's mean at the end
+                    "bias_found": int(row[Lo.H_BIAS]) - 1 if row[Lo.H_BIAS] > 0 else None,
+                    "bias": float(row[Lo.H_DC]) if row[Lo.H_BIAS] > 0 else None,
                 }
             )
         return out

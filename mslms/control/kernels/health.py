@@ -7,8 +7,13 @@ import numpy as np
 from .codes import DIV_GROWTH, DIV_SENSORS, ISO_IMPLAUSIBLE, ISO_NONFINITE, ISO_STUCK
 from .common import _inline, _jit
 from .layout import (
+    BIAS_RATIO,
+    BIAS_SLOW,
+    H_BIAS,
+    H_BIASN,
     H_CHANGE,
     H_CLEAN,
+    H_DC,
     H_FIRST,
     H_LAST,
     H_MS,
@@ -32,7 +37,7 @@ from .layout import (
 )
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "39056b6b614a6cd5"
+KERNELS_DIGEST = "351eb4f1817fb026"
 
 
 @_inline
@@ -83,9 +88,19 @@ def _screen(ib, st, e, t):
                 hl[l, H_STUCK] = 0.0
             hl[l, H_LAST] = v
             hl[l, H_MS] += fc * (v * v - hl[l, H_MS])
+            hl[l, H_DC] += (fc / BIAS_SLOW) * (v - hl[l, H_DC])
             if hl[l, H_STUCK] >= par[P_STUCKN]:
                 bad = ISO_STUCK
         ec[l] = v
+        if bad == 0:  # a bias: the reading's mean far above its fluctuation; removed from then on, not isolated
+            dc = hl[l, H_DC]
+            if hl[l, H_BIAS] == 0.0:
+                held = dc * dc > BIAS_RATIO * hl[l, H_MS]
+                hl[l, H_BIASN] = hl[l, H_BIASN] + 1.0 if held else 0.0
+                if hl[l, H_BIASN] * fc >= 1.0:
+                    hl[l, H_BIAS] = float(k) + 1.0
+            if hl[l, H_BIAS] > 0.0:  # (-1: a sensor not screened for a bias)
+                ec[l] = v - dc
         st_l = hl[l, H_STATUS]
         # implausible level: far above its own control-off level while the others are not (the threshold is
         # at least P_ISOLR times the reference: below that nothing else needs looking at)

@@ -14,7 +14,7 @@ from .codes import FB_SMC, FF_NONE, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "39056b6b614a6cd5"
+KERNELS_DIGEST = "351eb4f1817fb026"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------
@@ -180,7 +180,17 @@ N_SYST = 4
 
 # ---- sensor health (section S_HL, one row per sensor) -----------------------------------------------
 H_STATUS, H_REASON, H_STUCK, H_CLEAN, H_LAST, H_MS, H_REF, H_NISO, H_FIRST, H_CHANGE = range(10)
-N_HL = 10
+# a reading's slow mean (BIAS_SLOW times the fast mean square's time constant), the sample a bias was found
+# at, plus one (0: none), and the samples the bias condition has held running (found when they reach the fast
+# time constant); from then on the controller adapts on the reading less its mean
+H_DC, H_BIAS, H_BIASN = 10, 11, 12
+N_HL = 13
+#: a sensor's slow mean whose power is this share of its fast mean square is a bias: a healthy accelerometer's
+#: mean over a thousand samples is 30 dB or more under its mean square (noise averaged, tones filtered out),
+#: a transient's too (a structure's velocity returns), so the threshold has 20 dB of margin; the auxiliary
+#: noise of an online identification that the bias itself sets off does not mask it (it is 10 dB under)
+BIAS_RATIO = 0.1
+BIAS_SLOW = 16.0
 
 # ---- online identification (section S_OS): settings, then state ------------------------------------
 O_SIGMA, O_MUMAX, O_MUMIN, O_HMU, O_PC, O_RISE, O_BETA, O_G2MIN, O_KAPPA, O_DEAD, O_GC = range(11)
