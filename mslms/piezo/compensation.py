@@ -13,7 +13,7 @@ largest error of stack(inverse(v)) against v over another sweep, as a fraction o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import nnls
@@ -74,14 +74,7 @@ class Compensator:
 
 def _sweep(settings: StackSettings, v_max: float, dt: float, v: np.ndarray) -> np.ndarray:
     """The effective voltage of one stack of these settings (no amplifier pole, no limits) along ``v``."""
-    quiet = StackSettings(
-        hysteresis=settings.hysteresis,
-        width=settings.width,
-        shape=settings.shape,
-        operators=settings.operators,
-        creep=settings.creep,
-        capacitance_uf=settings.capacitance_uf,
-    )
+    quiet = replace(settings, current_limit_a=0.0, slew_limit_v_per_us=0.0)  # a slow sweep meets no limit
     st = StackModel(quiet, 1, np.array([[-v_max, v_max]]), np.array([0.0]), dt)
     y, out, rec, cmd = np.empty(v.size), np.zeros(1), np.zeros((1, N_REC)), np.zeros(1)
     for k, x in enumerate(v):
