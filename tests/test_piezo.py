@@ -229,3 +229,31 @@ def test_bad_actuator_settings_are_one_line_errors(key, value, says):
         load_scene(REPO / "scenes" / "gearbox_mesh.toml", [*kind, (f"actuators.{key}", value)])
     msg = str(err.value)
     assert says in msg and "\n" not in msg
+
+
+def test_a_run_reports_the_lines_the_stacks_make_and_its_electrical_effort():
+    """A short gearbox_hysteresis run: 4xGM and 5xGM (above the mesh's three harmonics, under Nyquist) are
+    reported as the stacks' own lines, well above the noise floor they sit at without hysteresis; the
+    electrical effort carries the amplifier's limit; the compensator's identification is in the summary."""
+    from mslms.testbed.evaluate import summarize
+
+    short = [("sim.settle_s", 0.1), ("sim.off_s", 0.2), ("sim.on_s", 0.4), ("identification.duration_s", 0.3)]
+
+    def made(extra):
+        s = summarize(Testbed(load_scene(REPO / "scenes" / "gearbox_hysteresis.toml", short + extra)).run())
+        lines = {d["label"]: max(d["re_passive_1xgm_db"].values()) for d in s["actuators"]["made_lines"]}
+        return s, lines
+
+    s, hyst = made([])
+    assert set(hyst) == {"4xGM", "5xGM"}
+    el = s["effort"]["electrical"]
+    assert el["current_limit_a"] == 2.0 and max(el["current_peak_a"]) <= 2.0 + 1e-9 and el["limited_fraction"]
+    # on an ideal amplifier (its current limit makes such lines too): Bouc-Wen stacks against linear ones (a
+    # creep too small to matter keeps the stack model, and the report, on)
+    ideal = [("actuators.amplifier", "ideal")]
+    _, bw = made(ideal)
+    _, linear = made([*ideal, ("actuators.hysteresis", "none"), ("actuators.creep", 1e-9)])
+    assert all(bw[k] > linear[k] + 10.0 for k in bw)  # the hysteresis makes them
+    s, _ = made([("controller.compensation", "inverse")])
+    comp = s["actuators"]["compensation"]
+    assert comp["compensated_residual"] < 0.5 * comp["uncompensated_residual"]
