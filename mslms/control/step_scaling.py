@@ -76,9 +76,7 @@ def path_gain(fir: np.ndarray, omega: float) -> float:
         sigma_max(sum_i fir[:, :, i] e^{-j omega i}), sensor units per V.
     """
     z = np.exp(-1j * omega * np.arange(fir.shape[2]))
-    import os
-
-    return float(np.linalg.norm(fir @ z, "fro" if os.environ.get("MSLMS_EXP_ORD") == "fro" else 2))
+    return float(np.linalg.norm(fir @ z, 2))
 
 
 def step_scales(model: np.ndarray, initial: np.ndarray, histories: np.ndarray, limit_db: float = STEP_LIMIT_DB):
@@ -105,18 +103,12 @@ def step_scales(model: np.ndarray, initial: np.ndarray, histories: np.ndarray, l
     lo, hi = 10.0 ** (-limit_db / 10.0), 10.0 ** (limit_db / 10.0)
     n_refs = histories.shape[0]
     scales, omegas = np.ones(n_refs), np.full(n_refs, np.nan)
-    g, g0 = np.zeros(n_refs), np.zeros(n_refs)
     for r in range(n_refs):
         w = reference_frequency(histories[r])
         if w is None:
             continue
         omegas[r] = w
-        g[r], g0[r] = path_gain(model, w), path_gain(initial, w)
-    import os
-
-    eq = os.environ.get("MSLMS_EXP_EQ")
-    top = float(np.max(g0)) if eq else None
-    for r in range(n_refs):
-        if g[r] > 0.0 and g0[r] > 0.0:
-            scales[r] = min(hi, max(lo, ((top if eq else g0[r]) / g[r]) ** 2))
+        g, g0 = path_gain(model, w), path_gain(initial, w)
+        if g > 0.0 and g0 > 0.0:
+            scales[r] = min(hi, max(lo, (g0 / g) ** 2))
     return scales, omegas

@@ -84,10 +84,11 @@ def from_drive(drive, divider: int, dt: float, poles_s, ranges_v, capacitance_f:
     start : int
         First tick of the window (the pole's state is run from tick 0).
     """
-    poles = np.asarray(poles_s, float)
+    from ..piezo.stack import pole_coefficients  # the stack model's own discretisation of the pole
+
     rng = np.asarray(ranges_v, float)
-    m = poles.size
-    a = np.where(poles > 0, -np.expm1(-dt / np.where(poles > 0, poles, 1.0)), 1.0)
+    a = pole_coefficients(poles_s, dt)
+    m = a.size
     zi = np.zeros((1, m))  # the stack voltages before the first physics step (at rest)
     last = np.zeros(m)
     i2, peak, v2 = np.zeros(m), np.zeros(m), np.zeros(m)

@@ -48,7 +48,7 @@ import numpy as np
 from numba import njit
 
 # numba caches by file: this changes with the kernel package and these modules (mslms.control.kernels.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 _inline = njit(cache=True, nogil=True, _nrt=False, inline="always")
 
@@ -137,6 +137,9 @@ def pi_sample(r, w, p, v):
 
 
 # ---- Bouc–Wen --------------------------------------------------------------------------------------------
+_BW_ALPHA_MAX = 1.0 - 1e-9  # alpha < 1: the stroke V - z keeps rising with V on every branch
+
+
 @_inline
 def _bw_piece(alpha, k, z, x):
     """z after a move ``x`` along dz/dV = alpha - k z (a decaying exponential for every piece here)."""
@@ -218,8 +221,8 @@ def bouc_wen_parameters(width: float, shape: float, v_max: float) -> tuple[float
     ``shape`` = beta v_max > 0; gamma = beta.  Raises ValueError when no alpha in (0, 1) gives the width.
     """
     beta = shape / v_max
-    lo, hi = 0.0, 1.0 - 1e-9
-    w_hi = _bw_loop(hi, beta, v_max)[0]
+    lo, hi = 0.0, _BW_ALPHA_MAX
+    w_hi = bouc_wen_max_width(shape)
     if not 0.0 <= width < w_hi:
         raise ValueError(f"width must be in [0, {w_hi:.4g}) for a Bouc-Wen stack of shape {shape:g}, got {width!r}")
     for _ in range(60):
@@ -232,12 +235,18 @@ def bouc_wen_parameters(width: float, shape: float, v_max: float) -> tuple[float
     return alpha, beta, beta, _bw_loop(alpha, beta, v_max)[1]
 
 
+def bouc_wen_max_width(shape: float) -> float:
+    """The widest Bouc–Wen major loop of this shape (alpha just under 1: at 1 the stroke stops on a reversal);
+    scale-free, as ``shape`` is beta Vmax."""
+    return _bw_loop(_BW_ALPHA_MAX, shape, 1.0)[0]
+
+
 def max_width(kind: str, shape: float, n_ops: int) -> float:
     """The widest major loop a stack of this kind and shape can have (``width`` must stay below it)."""
     if kind == "prandtl-ishlinskii":
         return pi_max_width(shape, n_ops)
     if kind == "bouc-wen":
-        return _bw_loop(1.0 - 1e-9, shape, 1.0)[0]
+        return bouc_wen_max_width(shape)
     return 1.0
 
 

@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .hysteresis import bouc_wen_parameters, bouc_wen_step, pi_inverse, pi_step, pi_weights
+from .hysteresis import bouc_wen_parameters, bouc_wen_step, pi_step, pi_weights
 
 # numba caches by file: this changes with the kernel package and these modules (mslms.control.kernels.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 _inline = njit(cache=True, nogil=True, _nrt=False, inline="always")
 
@@ -119,11 +119,11 @@ def stack_tick(par, state, plays, thresholds, weights, drive, ctrl_out, rec, fir
     for m in range(drive.shape[0]):
         y, i, lim = stack_substep(par, state, plays, thresholds, weights, m, drive[m])
         ctrl_out[m] = y
-        accumulate(rec, m, state, i, lim, first)
+        accumulate(rec, m, i, lim, first)
 
 
 @_inline
-def accumulate(rec, m, state, current, limited, first):
+def accumulate(rec, m, current, limited, first):
     """Add one sub-step to the tick's record row of stack ``m`` (sums; :func:`finish_tick` averages)."""
     if first:
         rec[m, R_I2] = 0.0
@@ -134,21 +134,29 @@ def accumulate(rec, m, state, current, limited, first):
     if a > rec[m, R_IPEAK]:
         rec[m, R_IPEAK] = a
     rec[m, R_LIMITED] += limited
-    rec[m, R_VSTACK] = state[m, S_VSTACK]
-    rec[m, R_YEFF] = state[m, S_YEFF]
 
 
 @_inline
-def finish_tick(rec, n_sub):
-    """The tick's sums over its ``n_sub`` sub-steps as means (mean-square current, limited fraction)."""
+def finish_tick(rec, state, n_sub):
+    """The tick's sums over its ``n_sub`` sub-steps as means (mean-square current, limited fraction), and the
+    stacks' voltage and effective voltage at its end."""
     for m in range(rec.shape[0]):
         rec[m, R_I2] /= n_sub
         rec[m, R_LIMITED] /= n_sub
+        rec[m, R_VSTACK] = state[m, S_VSTACK]
+        rec[m, R_YEFF] = state[m, S_YEFF]
 
 
 @njit(cache=True, nogil=True, _nrt=False)
-def finish_tick_py(rec, n_sub):
-    finish_tick(rec, n_sub)
+def finish_tick_py(rec, state, n_sub):
+    finish_tick(rec, state, n_sub)
+
+
+def pole_coefficients(poles_s, dt: float) -> np.ndarray:
+    """Per amplifier, a of the exact first-order step v += a (u - v) over ``dt`` s (MuJoCo's ``filterexact``):
+    1 - exp(-dt / tau), 1 for no pole (tau = 0: the voltage steps with the drive)."""
+    tau = np.asarray(poles_s, float)
+    return np.where(tau > 0, -np.expm1(-dt / np.where(tau > 0, tau, 1.0)), 1.0)
 
 
 @dataclass(frozen=True)
@@ -205,7 +213,7 @@ class StackModel:
         self.rate_v_per_s = min(rates)
         par[:, K_RATE] = min(self.rate_v_per_s * dt, 1e300)
         pole = np.asarray(pole_s, float).reshape(n_act)
-        par[:, K_POLE] = np.where(pole > 0, -np.expm1(-dt / np.where(pole > 0, pole, 1.0)), 1.0)
+        par[:, K_POLE] = pole_coefficients(pole, dt)
         par[:, K_CDT] = c / dt
         self.thresholds = np.zeros(0)
         self.weights = np.zeros(0)
@@ -228,10 +236,3 @@ class StackModel:
         """Every stack at rest: 0 V, the virgin hysteresis state, no creep."""
         self.state[:] = 0.0
         self.plays[:] = 0.0
-
-    def inverse(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The inverse PI operator's thresholds and weights (the exact compensator of a PI stack), None for
-        any other kind."""
-        if self.settings.hysteresis != "prandtl-ishlinskii":
-            return None
-        return pi_inverse(self.thresholds, self.weights)

@@ -161,9 +161,8 @@ def _electrical(r) -> dict[str, Any] | None:
         return None
     else:
         div = r.scene.sim.control_divider
-        ranges = np.nan_to_num(np.asarray(r.actuator_ranges_v, float), posinf=1e300, neginf=-1e300)
         el = electrical.from_drive(
-            r.drive, div, 1.0 / r.physics_hz, r.actuator_poles_s, ranges, st.capacitance_uf * 1e-6, r.n_off
+            r.drive, div, 1.0 / r.physics_hz, r.actuator_poles_s, r.actuator_ranges_v, st.capacitance_uf * 1e-6, r.n_off
         )
     out: dict[str, Any] = {"capacitance_uf": st.capacitance_uf}
     for k, v in el.items():

@@ -389,7 +389,7 @@ class ClosedLoop:
                     step(m, d)
                     if aa:
                         _lowpass(filt, tmp, sd[err], rest, aa)
-                finish_tick_py(SR[k], div)
+                finish_tick_py(SR[k], st.state, div)
             elif excitation is not None:
                 ctrl[act] = vcmd
                 for _ in range(div):

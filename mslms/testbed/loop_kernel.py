@@ -33,7 +33,7 @@ from .fault_kinds import A_DEAD, A_GAIN, A_SIGN, A_STUCK, S_BIAS, S_DROPOUT, S_G
 # numba's cache of :func:`run_ticks` is keyed on this file only, not on the controller kernels it compiles in:
 # the digest of the kernel package (mslms.control.kernels.digest) is written here so that a change there
 # changes this file too (tests/test_compiled_loop.py fails until it is updated), and no stale loop is loaded
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 MODE_ZERO, MODE_CONTROLLER, MODE_PROBE = 0, 1, 2
 
@@ -250,7 +250,7 @@ def run_ticks(
                 for m in range(M):
                     y, cur, lim = stack_substep(spar, sst, splay, sthr, swgt, m, vcmd[m])
                     ctrl[act[m]] = y
-                    accumulate(rec, m, sst, cur, lim, sub == 0)
+                    accumulate(rec, m, cur, lim, sub == 0)
             if has_exc:
                 for c in range(C):
                     ctrl[exc[c]] = excitation[j, c]
@@ -261,7 +261,7 @@ def run_ticks(
                 for l in range(L):
                     filt[l] += ((sd[err[l]] - rest[l]) - filt[l]) * aa
         if has_stack:
-            finish_tick(SR[k], div)
+            finish_tick(SR[k], sst, div)
         if aa != 0.0:
             for l in range(L):
                 e[l] = filt[l]

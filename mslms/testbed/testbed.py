@@ -442,7 +442,7 @@ class Testbed:
             weights=weights,
             weight_index=rec.weight_index,
             stack=rec.stack,
-            compensation=None if loop.compensated is False else self.compensation(plant).report(),
+            compensation=self.compensation(plant).report() if loop.compensated else None,
             actuator_poles_s=plant.actuator_poles_s.tolist(),
             actuator_ranges_v=np.clip(plant.actuator_ranges, -1e300, 1e300).tolist(),
             divergence_index=None if divergence is None else n_off + divergence.index,

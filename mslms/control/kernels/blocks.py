@@ -28,7 +28,7 @@ from .siso import _siso_any, _siso_lms
 from .tick import _adapt, _output, _path
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 @_jit

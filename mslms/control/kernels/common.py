@@ -5,7 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 # No reference counting inside the kernels: they never allocate, and NRT's atomic incref/decref on every

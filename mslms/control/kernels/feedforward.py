@@ -11,7 +11,7 @@ from .layout import A_ISO, I_OACT, I_ONL, I_PHP, O_CSC, O_RS, P_ALPHA, P_DELTA, 
 from .phasor import _phasor_reference
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 #: the rules the SISO block loop is specialised for (every rule but NONE; a new rule runs the general loop

@@ -14,7 +14,7 @@ from .codes import FB_SMC, FF_NONE, ONL_CLEANED, ONL_OFF, PRED_HOLD, PRED_LINES
 from .common import _inline, _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 # ---- integer slots -------------------------------------------------------------------------------------

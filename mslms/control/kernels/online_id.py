@@ -71,7 +71,7 @@ from .noise import _gauss
 from .refit import REFIT_MIN_RATIO, _refit_slice
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 @_inline

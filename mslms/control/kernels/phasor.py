@@ -7,7 +7,7 @@ import numpy as np
 from .common import _jit
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 #: the phasor filtered reference refreshes a pair's gains when its frequency has moved by more than this over

@@ -10,7 +10,7 @@ from .layout import H_STATUS, N_RS, RS_DW, RS_ITEM, RS_ITER, RS_JUMP, RS_K, RS_S
 from .refit_products import _dots4, _jump_sample, _jump_solve, _refit_row
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 @_jit

@@ -7,7 +7,7 @@ from .common import _inline
 from .layout import P_ALPHA, P_EPS, P_GAIN
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 @_inline

@@ -27,7 +27,7 @@ from .online_id import _online_model, _probe
 from .smc import _smc_output, _smc_surface
 
 # numba caches by file: this changes with any module of the package (.digest)
-KERNELS_DIGEST = "351eb4f1817fb026"
+KERNELS_DIGEST = "bdd38eed9929f5c6"
 
 
 @_inline
